@@ -1,0 +1,223 @@
+"""Smoothing kernels: jitted shape functions and their registry.
+
+Contract
+--------
+A kernel is the 1D function ``W(r, h) = sigma / h * w(|r| / h)`` with a
+natural support ``|r| < kappa * h``.  Each entry of ``KERNELS`` holds two jitted
+scalar functions of ``q = |r| / h >= 0``:
+
+* ``w(q)``    the shape, zero for ``q >= kappa``;
+* ``dw(q)``   its derivative ``dw/dq``, zero for ``q >= kappa``;
+
+and the constants ``kappa`` (natural support radius in units of h) and
+``sigma`` (the 1D normalisation, so that the kernel integrates to one).
+
+Overriding kappa (the paper's kappa is a parameter) stretches the shape so its
+support becomes ``kappa_new * h`` while it still integrates to one::
+
+    W(r, h; kappa_new) = sigma * s / h * w(s |r| / h),   s = kappa / kappa_new
+
+``Kernel.scaled(kappa_new)`` returns ``(qscale, norm) = (s, sigma * s)``; the
+gradient methods take exactly these two numbers.  To add a kernel, write its two
+jitted functions and add one ``Kernel`` line to ``KERNELS``.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from numba import njit
+
+__all__ = ["Kernel", "KERNELS", "get_kernel"]
+
+
+@njit(cache=True, inline="always")
+def _cubic_w(q):
+    if q < 1.0:
+        return 1.0 - 1.5 * q * q + 0.75 * q * q * q
+    if q < 2.0:
+        t = 2.0 - q
+        return 0.25 * t * t * t
+    return 0.0
+
+
+@njit(cache=True, inline="always")
+def _cubic_dw(q):
+    if q < 1.0:
+        return -3.0 * q + 2.25 * q * q
+    if q < 2.0:
+        t = 2.0 - q
+        return -0.75 * t * t
+    return 0.0
+
+
+@njit(cache=True, inline="always")
+def _quintic_w(q):
+    if q >= 3.0:
+        return 0.0
+    t3 = 3.0 - q
+    v = t3 * t3 * t3 * t3 * t3
+    if q < 2.0:
+        t2 = 2.0 - q
+        v -= 6.0 * t2 * t2 * t2 * t2 * t2
+        if q < 1.0:
+            t1 = 1.0 - q
+            v += 15.0 * t1 * t1 * t1 * t1 * t1
+    return v
+
+
+@njit(cache=True, inline="always")
+def _quintic_dw(q):
+    if q >= 3.0:
+        return 0.0
+    t3 = 3.0 - q
+    v = t3 * t3 * t3 * t3
+    if q < 2.0:
+        t2 = 2.0 - q
+        v -= 6.0 * t2 * t2 * t2 * t2
+        if q < 1.0:
+            t1 = 1.0 - q
+            v += 15.0 * t1 * t1 * t1 * t1
+    return -5.0 * v
+
+
+# Wendland functions for d = 1, written in s = q / 2 on the support q < 2.
+@njit(cache=True, inline="always")
+def _wendland_c2_w(q):
+    if q >= 2.0:
+        return 0.0
+    s = 0.5 * q
+    t = 1.0 - s
+    return t * t * t * (1.0 + 3.0 * s)
+
+
+@njit(cache=True, inline="always")
+def _wendland_c2_dw(q):
+    if q >= 2.0:
+        return 0.0
+    s = 0.5 * q
+    t = 1.0 - s
+    return -6.0 * s * t * t
+
+
+@njit(cache=True, inline="always")
+def _wendland_c4_w(q):
+    if q >= 2.0:
+        return 0.0
+    s = 0.5 * q
+    t = 1.0 - s
+    t2 = t * t
+    return t2 * t2 * t * (1.0 + 5.0 * s + 8.0 * s * s)
+
+
+@njit(cache=True, inline="always")
+def _wendland_c4_dw(q):
+    if q >= 2.0:
+        return 0.0
+    s = 0.5 * q
+    t = 1.0 - s
+    t2 = t * t
+    return -7.0 * s * (1.0 + 4.0 * s) * t2 * t2
+
+
+@njit(cache=True, inline="always")
+def _wendland_c6_w(q):
+    if q >= 2.0:
+        return 0.0
+    s = 0.5 * q
+    t = 1.0 - s
+    t2 = t * t
+    t4 = t2 * t2
+    return t4 * t2 * t * (1.0 + s * (7.0 + s * (19.0 + 21.0 * s)))
+
+
+@njit(cache=True, inline="always")
+def _wendland_c6_dw(q):
+    if q >= 2.0:
+        return 0.0
+    s = 0.5 * q
+    t = 1.0 - s
+    t2 = t * t
+    return -3.0 * s * t2 * t2 * t2 * (3.0 + s * (18.0 + 35.0 * s))
+
+
+_GAUSS_CUT = 3.0
+_GAUSS_TAIL = math.exp(-_GAUSS_CUT * _GAUSS_CUT)
+
+
+@njit(cache=True, inline="always")
+def _gaussian_w(q):
+    # Shifted by its value at the cut so that it is continuous there.
+    if q >= 3.0:
+        return 0.0
+    return math.exp(-q * q) - _GAUSS_TAIL
+
+
+@njit(cache=True, inline="always")
+def _gaussian_dw(q):
+    if q >= 3.0:
+        return 0.0
+    return -2.0 * q * math.exp(-q * q)
+
+
+@dataclass(frozen=True)
+class Kernel:
+    """A registered smoothing kernel (see the module docstring for the contract)."""
+
+    name: str
+    w: object
+    dw: object
+    kappa: float
+    sigma: float
+    note: str
+
+    def scaled(self, kappa: float | None = None) -> tuple[float, float]:
+        """Return ``(qscale, norm)`` for support ``kappa * h`` (default: natural)."""
+        if kappa is None:
+            return 1.0, self.sigma
+        s = self.kappa / float(kappa)
+        return s, self.sigma * s
+
+    def value(self, r, h, kappa=None):
+        """W(r, h) in plain Python (slow; for tests and plots)."""
+        s, norm = self.scaled(kappa)
+        return norm / h * self.w(abs(r) / h * s)
+
+    def derivative(self, r, h, kappa=None):
+        """dW/dr in plain Python (slow; for tests and plots)."""
+        s, norm = self.scaled(kappa)
+        sign = 1.0 if r > 0 else (-1.0 if r < 0 else 0.0)
+        return norm * s / (h * h) * self.dw(abs(r) / h * s) * sign
+
+
+KERNELS: dict[str, Kernel] = {
+    k.name: k
+    for k in (
+        Kernel("cubic_spline", _cubic_w, _cubic_dw, 2.0, 2.0 / 3.0,
+               "M4 cubic B-spline (the paper's kernel)"),
+        Kernel("quintic_spline", _quintic_w, _quintic_dw, 3.0, 1.0 / 120.0,
+               "M6 quintic B-spline"),
+        Kernel("wendland_c2", _wendland_c2_w, _wendland_c2_dw, 2.0, 5.0 / 8.0,
+               "Wendland C2, 1D form (1-q/2)^3 (1+3q/2)"),
+        Kernel("wendland_c4", _wendland_c4_w, _wendland_c4_dw, 2.0, 3.0 / 4.0,
+               "Wendland C4, 1D form"),
+        Kernel("wendland_c6", _wendland_c6_w, _wendland_c6_dw, 2.0, 55.0 / 64.0,
+               "Wendland C6, 1D form"),
+        Kernel("gaussian", _gaussian_w, _gaussian_dw, _GAUSS_CUT,
+               1.0 / (math.sqrt(math.pi) * math.erf(_GAUSS_CUT) - 2.0 * _GAUSS_CUT * _GAUSS_TAIL),
+               "exp(-q^2) - exp(-9), cut at q = 3 and renormalised"),
+    )
+}
+
+
+def get_kernel(name: str) -> Kernel:
+    """Look a kernel up by name; ValueError names the allowed ones."""
+    try:
+        return KERNELS[name]
+    except (KeyError, TypeError):
+        from .util import did_you_mean
+
+        raise ValueError(
+            f"unknown kernel {name!r}{did_you_mean(name, KERNELS)}; "
+            f"allowed: {', '.join(KERNELS)}"
+        ) from None

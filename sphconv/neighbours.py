@@ -1,0 +1,45 @@
+"""Neighbour windows on sorted 1D positions.
+
+Contract
+--------
+For strictly increasing ``x`` and a support radius ``R``, the neighbours of
+particle i are all j with ``abs(x[i] - x[j]) < R`` (the particle itself
+included).  On sorted positions they form the contiguous window
+``lo[i] <= j < hi[i]``; ``windows`` finds it with two pointers in O(N) time and
+O(N) memory, with no pair list.  The comparison is done in the same floating
+point arithmetic as the gradient kernels (``x[i] - x[j]``), so a particle at
+``abs(r) == R`` is excluded in both.
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+__all__ = ["windows"]
+
+
+@njit(cache=True)
+def _windows(x, radius, lo, hi):
+    n = x.size
+    left = 0
+    right = 0
+    for i in range(n):
+        xi = x[i]
+        while xi - x[left] >= radius:
+            left += 1
+        if right < i + 1:
+            right = i + 1
+        while right < n and abs(xi - x[right]) < radius:
+            right += 1
+        lo[i] = left
+        hi[i] = right
+
+
+def windows(x: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray]:
+    """Return int64 arrays ``(lo, hi)`` of the neighbour window of every particle."""
+    x = np.ascontiguousarray(x, dtype=np.float64)
+    lo = np.empty(x.size, dtype=np.int64)
+    hi = np.empty(x.size, dtype=np.int64)
+    if x.size:
+        _windows(x, float(radius), lo, hi)
+    return lo, hi
