@@ -97,7 +97,7 @@ def run_prepared(method, prepared, f, h, cond_limit=DEFAULT_COND_LIMIT):
     grad = np.empty(n)
     cond = np.empty(n)
     flag = np.empty(n, dtype=np.int8)
-    meth.kernel(x, volume, f, float(h), kern.w, kern.dw, qscale, norm, lo, hi,
+    meth.kernel(x, volume, f, float(h), kern.kid, qscale, norm, lo, hi,
                 meth.order, float(cond_limit), grad, cond, flag)
     return GradientResult(grad, cond, flag, hi - lo)
 

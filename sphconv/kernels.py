@@ -12,6 +12,10 @@ scalar functions of ``q = |r| / h >= 0``:
 and the constants ``kappa`` (natural support radius in units of h) and
 ``sigma`` (the 1D normalisation, so that the kernel integrates to one).
 
+The jitted gradient kernels reach a shape through ``shape_w(kid, q)`` and
+``shape_dw(kid, q)``, which branch on the kernel's index in the registry (Numba
+cannot cache code that takes jitted functions as arguments across processes).
+
 Overriding kappa (the paper's kappa is a parameter) stretches the shape so its
 support becomes ``kappa_new * h`` while it still integrates to one::
 
@@ -19,7 +23,8 @@ support becomes ``kappa_new * h`` while it still integrates to one::
 
 ``Kernel.scaled(kappa_new)`` returns ``(qscale, norm) = (s, sigma * s)``; the
 gradient methods take exactly these two numbers.  To add a kernel, write its two
-jitted functions and add one ``Kernel`` line to ``KERNELS``.
+jitted functions, add one ``Kernel`` line to ``_KERNEL_LIST`` and one branch to
+``shape_w`` and ``shape_dw``, all in this file.
 """
 from __future__ import annotations
 
@@ -31,7 +36,7 @@ from numba import njit
 __all__ = ["Kernel", "KERNELS", "get_kernel"]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _cubic_w(q):
     if q < 1.0:
         return 1.0 - 1.5 * q * q + 0.75 * q * q * q
@@ -41,7 +46,7 @@ def _cubic_w(q):
     return 0.0
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _cubic_dw(q):
     if q < 1.0:
         return -3.0 * q + 2.25 * q * q
@@ -51,7 +56,7 @@ def _cubic_dw(q):
     return 0.0
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _quintic_w(q):
     if q >= 3.0:
         return 0.0
@@ -66,7 +71,7 @@ def _quintic_w(q):
     return v
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _quintic_dw(q):
     if q >= 3.0:
         return 0.0
@@ -82,7 +87,7 @@ def _quintic_dw(q):
 
 
 # Wendland functions for d = 1, written in s = q / 2 on the support q < 2.
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _wendland_c2_w(q):
     if q >= 2.0:
         return 0.0
@@ -91,7 +96,7 @@ def _wendland_c2_w(q):
     return t * t * t * (1.0 + 3.0 * s)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _wendland_c2_dw(q):
     if q >= 2.0:
         return 0.0
@@ -100,7 +105,7 @@ def _wendland_c2_dw(q):
     return -6.0 * s * t * t
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _wendland_c4_w(q):
     if q >= 2.0:
         return 0.0
@@ -110,7 +115,7 @@ def _wendland_c4_w(q):
     return t2 * t2 * t * (1.0 + 5.0 * s + 8.0 * s * s)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _wendland_c4_dw(q):
     if q >= 2.0:
         return 0.0
@@ -120,7 +125,7 @@ def _wendland_c4_dw(q):
     return -7.0 * s * (1.0 + 4.0 * s) * t2 * t2
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _wendland_c6_w(q):
     if q >= 2.0:
         return 0.0
@@ -131,7 +136,7 @@ def _wendland_c6_w(q):
     return t4 * t2 * t * (1.0 + s * (7.0 + s * (19.0 + 21.0 * s)))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _wendland_c6_dw(q):
     if q >= 2.0:
         return 0.0
@@ -145,7 +150,7 @@ _GAUSS_CUT = 3.0
 _GAUSS_TAIL = math.exp(-_GAUSS_CUT * _GAUSS_CUT)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _gaussian_w(q):
     # Shifted by its value at the cut so that it is continuous there.
     if q >= 3.0:
@@ -153,11 +158,43 @@ def _gaussian_w(q):
     return math.exp(-q * q) - _GAUSS_TAIL
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _gaussian_dw(q):
     if q >= 3.0:
         return 0.0
     return -2.0 * q * math.exp(-q * q)
+
+
+@njit(cache=True)
+def shape_w(kid, q):
+    """w(q) of the kernel with registry index ``kid`` (the order of ``KERNELS``)."""
+    if kid == 0:
+        return _cubic_w(q)
+    if kid == 1:
+        return _quintic_w(q)
+    if kid == 2:
+        return _wendland_c2_w(q)
+    if kid == 3:
+        return _wendland_c4_w(q)
+    if kid == 4:
+        return _wendland_c6_w(q)
+    return _gaussian_w(q)
+
+
+@njit(cache=True)
+def shape_dw(kid, q):
+    """dw/dq of the kernel with registry index ``kid``."""
+    if kid == 0:
+        return _cubic_dw(q)
+    if kid == 1:
+        return _quintic_dw(q)
+    if kid == 2:
+        return _wendland_c2_dw(q)
+    if kid == 3:
+        return _wendland_c4_dw(q)
+    if kid == 4:
+        return _wendland_c6_dw(q)
+    return _gaussian_dw(q)
 
 
 @dataclass(frozen=True)
@@ -170,6 +207,7 @@ class Kernel:
     kappa: float
     sigma: float
     note: str
+    kid: int = -1  # index into shape_w / shape_dw, set by the registry
 
     def scaled(self, kappa: float | None = None) -> tuple[float, float]:
         """Return ``(qscale, norm)`` for support ``kappa * h`` (default: natural)."""
@@ -190,9 +228,7 @@ class Kernel:
         return norm * s / (h * h) * self.dw(abs(r) / h * s) * sign
 
 
-KERNELS: dict[str, Kernel] = {
-    k.name: k
-    for k in (
+_KERNEL_LIST = (
         Kernel("cubic_spline", _cubic_w, _cubic_dw, 2.0, 2.0 / 3.0,
                "M4 cubic B-spline (the paper's kernel)"),
         Kernel("quintic_spline", _quintic_w, _quintic_dw, 3.0, 1.0 / 120.0,
@@ -206,7 +242,12 @@ KERNELS: dict[str, Kernel] = {
         Kernel("gaussian", _gaussian_w, _gaussian_dw, _GAUSS_CUT,
                1.0 / (math.sqrt(math.pi) * math.erf(_GAUSS_CUT) - 2.0 * _GAUSS_CUT * _GAUSS_TAIL),
                "exp(-q^2) - exp(-9), cut at q = 3 and renormalised"),
-    )
+)
+# Jitted code cannot cache calls through function arguments across processes, so
+# the kernels reach it as an index: shape_w / shape_dw branch on it in this order.
+KERNELS: dict[str, Kernel] = {
+    k.name: Kernel(k.name, k.w, k.dw, k.kappa, k.sigma, k.note, kid)
+    for kid, k in enumerate(_KERNEL_LIST)
 }
 
 

@@ -2,12 +2,12 @@
 
 Shared signature (all arguments plain arrays, numbers or jitted functions)::
 
-    kernel(x, vol, f, h, w, dw, qscale, norm, lo, hi, order, cond_limit,
+    kernel(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit,
            grad, cond, flag)
 
 * ``x, vol, f``   float64 positions (sorted), volumes and field values;
-* ``h``           smoothing length; ``w, dw, qscale, norm`` the kernel shape, its
-                  derivative and the two numbers of ``Kernel.scaled`` (kernels.py);
+* ``h``           smoothing length; ``kid, qscale, norm`` the kernel's registry index
+                  and the two numbers of ``Kernel.scaled`` (kernels.py);
 * ``lo, hi``      the neighbour window of each particle (neighbours.py);
 * ``order``       the polynomial order p of the reproducing-kernel family (others ignore it);
 * ``cond_limit``  a particle whose scaled condition number exceeds it is flagged;
@@ -39,6 +39,8 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit, prange
 
+from .kernels import shape_dw, shape_w
+
 __all__ = ["Method", "METHODS", "get_method", "FLAG_NAMES", "MAX_ORDER"]
 
 FLAG_OK, FLAG_FEW, FLAG_SINGULAR, FLAG_ILLCOND = 0, 1, 2, 3
@@ -47,19 +49,19 @@ MAX_ORDER = 6
 _CHUNK = 256
 
 
-@njit(inline="always")
-def _pair(x, vol, h, w, dw, qscale, norm, i, j):
+@njit
+def _pair(x, vol, h, kid, qscale, norm, i, j):
     """Scaled offset s and the weights a = V W, b = h V dW/dx_i of the pair (i, j)."""
     s = (x[i] - x[j]) / h
     q = abs(s) * qscale
     vh = vol[j] / h * norm
-    a = vh * w(q)
-    d = vh * qscale * dw(q)
+    a = vh * shape_w(kid, q)
+    d = vh * qscale * shape_dw(kid, q)
     b = d if s > 0.0 else -d
     return s, a, b
 
 
-@njit(inline="always")
+@njit
 def _few(lo, hi, i, need):
     return hi[i] - lo[i] < need
 
@@ -68,11 +70,11 @@ def _few(lo, hi, i, need):
 
 
 @njit(parallel=True, cache=True)
-def sph_kernel(x, vol, f, h, w, dw, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag):
+def sph_kernel(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag):
     for i in prange(x.size):
         g0 = 0.0
         for j in range(lo[i], hi[i]):
-            s, a, b = _pair(x, vol, h, w, dw, qscale, norm, i, j)
+            s, a, b = _pair(x, vol, h, kid, qscale, norm, i, j)
             g0 += f[j] * b
         grad[i] = g0 / h
         cond[i] = np.nan
@@ -80,12 +82,12 @@ def sph_kernel(x, vol, f, h, w, dw, qscale, norm, lo, hi, order, cond_limit, gra
 
 
 @njit(parallel=True, cache=True)
-def sph_diff_kernel(x, vol, f, h, w, dw, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag):
+def sph_diff_kernel(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag):
     for i in prange(x.size):
         g0 = 0.0
         fi = f[i]
         for j in range(lo[i], hi[i]):
-            s, a, b = _pair(x, vol, h, w, dw, qscale, norm, i, j)
+            s, a, b = _pair(x, vol, h, kid, qscale, norm, i, j)
             g0 += (f[j] - fi) * b
         grad[i] = g0 / h
         cond[i] = np.nan
@@ -96,14 +98,14 @@ def sph_diff_kernel(x, vol, f, h, w, dw, qscale, norm, lo, hi, order, cond_limit
 
 
 @njit(parallel=True, cache=True)
-def kgc_kernel(x, vol, f, h, w, dw, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag):
+def kgc_kernel(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag):
     """Eqs 4-6: L_i = (sum V (x_j - x_i) dW)^-1, grad = L sum V (f_j - f_i) dW."""
     for i in prange(x.size):
         d1 = 0.0
         g0 = 0.0
         fi = f[i]
         for j in range(lo[i], hi[i]):
-            s, a, b = _pair(x, vol, h, w, dw, qscale, norm, i, j)
+            s, a, b = _pair(x, vol, h, kid, qscale, norm, i, j)
             d1 += s * b
             g0 += (f[j] - fi) * b
         big_a = -d1  # sum V (x_j - x_i) dW/dx_i, continuum value 1
@@ -121,7 +123,7 @@ def kgc_kernel(x, vol, f, h, w, dw, qscale, norm, lo, hi, order, cond_limit, gra
 
 
 @njit(parallel=True, cache=True)
-def cgck_kernel(x, vol, f, h, w, dw, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag):
+def cgck_kernel(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag):
     """Eqs 7-12: L-corrected gradient of the Shepard kernel, summing f_j (eq. 12)."""
     for i in prange(x.size):
         m0 = 0.0
@@ -131,7 +133,7 @@ def cgck_kernel(x, vol, f, h, w, dw, qscale, norm, lo, hi, order, cond_limit, gr
         f0 = 0.0
         g0 = 0.0
         for j in range(lo[i], hi[i]):
-            s, a, b = _pair(x, vol, h, w, dw, qscale, norm, i, j)
+            s, a, b = _pair(x, vol, h, kid, qscale, norm, i, j)
             fj = f[j]
             m0 += a
             m1 += a * s
@@ -163,7 +165,7 @@ def cgck_kernel(x, vol, f, h, w, dw, qscale, norm, lo, hi, order, cond_limit, gr
 
 
 @njit(parallel=True, cache=True)
-def rk1_kernel(x, vol, f, h, w, dw, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag):
+def rk1_kernel(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag):
     """Eqs 13-15, W1 = alpha (1 + beta s) W, differentiated with the full chain rule."""
     for i in prange(x.size):
         m0 = 0.0
@@ -177,7 +179,7 @@ def rk1_kernel(x, vol, f, h, w, dw, qscale, norm, lo, hi, order, cond_limit, gra
         g0 = 0.0
         g1 = 0.0
         for j in range(lo[i], hi[i]):
-            s, a, b = _pair(x, vol, h, w, dw, qscale, norm, i, j)
+            s, a, b = _pair(x, vol, h, kid, qscale, norm, i, j)
             fj = f[j]
             as_ = a * s
             bs = b * s
@@ -219,7 +221,7 @@ def rk1_kernel(x, vol, f, h, w, dw, qscale, norm, lo, hi, order, cond_limit, gra
         grad[i] = hg / h
 
 
-@njit(inline="always")
+@njit
 def _cond1_sym3(m0, m1, m2, m3, m4):
     """1-norm condition number of the Hankel matrix [[m0,m1,m2],[m1,m2,m3],[m2,m3,m4]]."""
     c00 = m2 * m4 - m3 * m3
@@ -239,7 +241,7 @@ def _cond1_sym3(m0, m1, m2, m3, m4):
 
 
 @njit(parallel=True, cache=True)
-def rk2_kernel(x, vol, f, h, w, dw, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag):
+def rk2_kernel(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag):
     """Eqs 16-19 with the errata of NOTES.md: W2 = alpha' (1 + beta' s + gamma' s^2) W."""
     for i in prange(x.size):
         m0 = 0.0
@@ -259,7 +261,7 @@ def rk2_kernel(x, vol, f, h, w, dw, qscale, norm, lo, hi, order, cond_limit, gra
         g1 = 0.0
         g2 = 0.0
         for j in range(lo[i], hi[i]):
-            s, a, b = _pair(x, vol, h, w, dw, qscale, norm, i, j)
+            s, a, b = _pair(x, vol, h, kid, qscale, norm, i, j)
             fj = f[j]
             s2 = s * s
             a1 = a * s
@@ -321,7 +323,7 @@ def rk2_kernel(x, vol, f, h, w, dw, qscale, norm, lo, hi, order, cond_limit, gra
 # ------------------------------------- reproducing kernels of any order p, solved
 
 
-@njit(inline="always")
+@njit
 def _cholesky_inverse(mat, lower, inv, n):
     """Invert the SPD n x n ``mat`` into ``inv`` via Cholesky; False if a pivot <= 0."""
     for k in range(n):
@@ -353,7 +355,7 @@ def _cholesky_inverse(mat, lower, inv, n):
 
 
 @njit(parallel=True, cache=True)
-def rkp_kernel(x, vol, f, h, w, dw, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag):
+def rkp_kernel(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag):
     """Reproducing kernel of order p: W~ = W sum_k c_k s^k with sum V s^m W~ = delta_m0.
 
     c = M^-1 e0 and h dc/dx = -M^-1 T c, with M_mk = M_{m+k}, T_mk = (m+k) M_{m+k-1}
@@ -378,7 +380,7 @@ def rkp_kernel(x, vol, f, h, w, dw, qscale, norm, lo, hi, order, cond_limit, gra
             fm[:] = 0.0
             gm[:] = 0.0
             for j in range(lo[i], hi[i]):
-                s, a, b = _pair(x, vol, h, w, dw, qscale, norm, i, j)
+                s, a, b = _pair(x, vol, h, kid, qscale, norm, i, j)
                 fj = f[j]
                 pw = 1.0
                 for k in range(2 * p + 1):
