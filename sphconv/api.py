@@ -17,7 +17,7 @@ from .kernels import get_kernel
 from .methods import FLAG_NAMES, get_method
 from .neighbours import windows
 
-__all__ = ["gradient", "GradientResult", "DEFAULT_COND_LIMIT", "prepare"]
+__all__ = ["gradient", "GradientResult", "DEFAULT_COND_LIMIT", "prepare", "bind", "run_prepared"]
 
 #: Default bound on the scaled condition number.  Round-off in the corrected
 #: gradient grows like cond * eps; 1e12 keeps that below about 1e-4 relative,
@@ -88,18 +88,32 @@ def prepare(x, volume, h, kernel="cubic_spline", kappa=None):
     return x, volume, kern, qscale, norm, lo, hi
 
 
-def run_prepared(method, prepared, f, h, cond_limit=DEFAULT_COND_LIMIT):
-    """Run one method on prepared particles (see ``prepare``); no validation of x."""
+def bind(method, prepared, f, h, cond_limit=DEFAULT_COND_LIMIT):
+    """Return ``(call, result)``: ``call()`` re-runs the jitted kernel into ``result``.
+
+    ``call`` does nothing but the jitted gradient evaluation (outputs preallocated),
+    which is what a study times.
+    """
     meth = get_method(method)
     x, volume, kern, qscale, norm, lo, hi = prepared
     f = _array("f", f, x.size)
     n = x.size
-    grad = np.empty(n)
-    cond = np.empty(n)
-    flag = np.empty(n, dtype=np.int8)
-    meth.kernel(x, volume, f, float(h), kern.kid, qscale, norm, lo, hi,
-                meth.order, float(cond_limit), grad, cond, flag)
-    return GradientResult(grad, cond, flag, hi - lo)
+    res = GradientResult(np.empty(n), np.empty(n), np.empty(n, dtype=np.int8), hi - lo)
+    args = (x, volume, f, float(h), kern.kid, qscale, norm, lo, hi, meth.order,
+            float(cond_limit), res.grad, res.cond, res.flag)
+    kernel = meth.kernel
+
+    def call():
+        kernel(*args)
+
+    return call, res
+
+
+def run_prepared(method, prepared, f, h, cond_limit=DEFAULT_COND_LIMIT):
+    """Run one method on prepared particles (see ``prepare``); no validation of x."""
+    call, res = bind(method, prepared, f, h, cond_limit)
+    call()
+    return res
 
 
 def gradient(method, x, volume, f, h, kernel="cubic_spline", kappa=None,

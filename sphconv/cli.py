@@ -1,0 +1,219 @@
+"""The ``sphconv`` command: a thin click layer over config, study, store, analysis and plots.
+
+Exit codes: 0 every case ran, 1 some case failed (or a claim failed, for ``check``),
+2 a usage or configuration error, 130 interrupted (finished cases are kept).
+"""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import click
+
+from .errors import UserError
+
+EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 1, 2, 130
+
+
+class _Group(click.Group):
+    def invoke(self, ctx):
+        try:
+            return super().invoke(ctx)
+        except UserError as e:
+            click.echo(f"error: {e}", err=True)
+            sys.exit(e.exit_code)
+
+
+def _default_results() -> Path:
+    found = sorted(Path("results").glob("*/manifest.json"), key=lambda p: p.stat().st_mtime)
+    if not found:
+        raise UserError("no results folder given and none found under results/; "
+                        "run `sphconv run CONFIG` first or name the folder")
+    return found[-1].parent
+
+
+@click.group(cls=_Group, context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(package_name="sphconv")
+def main():
+    """Benchmark corrected SPH kernel gradients: run studies, plot them, check claims.
+
+    \b
+    Example:
+      sphconv run configs/paper.toml     # compute results/paper/cases.parquet
+      sphconv plot results/paper         # figures into results/paper/figures
+      sphconv check results/paper        # verify the claims in the config
+    """
+
+
+@main.command()
+@click.argument("config", type=click.Path(dir_okay=False))
+@click.option("--out", "out", type=click.Path(file_okay=False), default=None,
+              help="Results folder (default: the study's `out`, else results/<study name>).")
+@click.option("--force", is_flag=True, help="Recompute every case, ignoring the cache.")
+@click.option("--dry-run", is_flag=True, help="List the cases and which would run; compute nothing.")
+@click.option("--quiet", "-q", is_flag=True, help="Print only warnings, errors and the summary.")
+@click.option("--particles", default=None, metavar="SELECT",
+              help="Also write per-particle values for the cases matching SELECT: 'all' or "
+                   "key=value pairs, e.g. 'method=rk2,eta=3,dx=0.025'.")
+@click.option("--threads", type=click.IntRange(min=1), default=None,
+              help="Numba threads (default: all cores).")
+@click.option("--allow-large", is_flag=True,
+              help="Run even when the memory estimate exceeds half of the available memory.")
+def run(config, out, force, dry_run, quiet, particles, threads, allow_large):
+    """Run the study in CONFIG (a TOML file) and write tidy tables of error and run time.
+
+    Cases already in the cache with the same parameters and code version are
+    not recomputed; an interrupted run resumes where it stopped.
+
+    \b
+    Example:
+      sphconv run configs/smoke.toml --out /tmp/smoke
+      sphconv run configs/paper.toml --dry-run
+    """
+    from .config import load_study
+    from .store import Store
+    from .study import parse_particles_filter, run_study
+
+    study = load_study(config)
+    conds = parse_particles_filter(particles)
+    root = Path(out or study.out or Path("results") / study.name)
+    if threads is not None:
+        import numba
+
+        if threads > numba.config.NUMBA_NUM_THREADS:
+            raise UserError(f"--threads {threads} is more than the {numba.config.NUMBA_NUM_THREADS} "
+                            "threads Numba was started with")
+        numba.set_num_threads(threads)
+    echo = (lambda *a, **k: None) if quiet else click.echo
+    store = Store(root)
+    if dry_run:
+        summary = run_study(study, store, dry_run=True, force=force, particles=conds, echo=click.echo)
+        return
+    with store:
+        progress, finish = _progress(quiet)
+        try:
+            summary = run_study(study, store, force=force, particles=conds, allow_large=allow_large,
+                                echo=click.echo, progress=progress)
+        finally:
+            finish()
+    echo(f"{summary.n_cases} cases: {summary.n_run} computed, {summary.n_cached} from cache, "
+         f"{summary.n_failed} failed -> {root}")
+    if quiet:
+        click.echo(f"{summary.n_cases} cases, {summary.n_failed} failed -> {root}")
+    if summary.interrupted:
+        sys.exit(EXIT_INTERRUPTED)
+    if summary.n_failed:
+        click.echo(f"{summary.n_failed} case(s) failed; see the status and message columns "
+                   f"of {root / 'cases.csv'}", err=True)
+        sys.exit(EXIT_FAILED)
+
+
+def _progress(quiet):
+    """A click progress bar on a terminal, plain lines otherwise, nothing with --quiet."""
+    if quiet:
+        return None, lambda: None
+    state = {"bar": None, "done": 0}
+    tty = sys.stdout.isatty()
+
+    def update(done, total, label):
+        if tty:
+            if state["bar"] is None:
+                state["bar"] = click.progressbar(length=total, label="cases", show_pos=True,
+                                                 item_show_func=lambda _: label)
+                state["bar"].__enter__()
+            state["bar"].label = label
+            state["bar"].update(done - state["done"])
+        elif done == total or done % max(1, total // 20) == 0:
+            click.echo(f"[{done}/{total}] {label}")
+        state["done"] = done
+
+    def finish():
+        if state["bar"] is not None:
+            state["bar"].__exit__(None, None, None)
+
+    return update, finish
+
+
+@main.command("list")
+def list_cmd():
+    """List the registered methods, kernels, test functions and layouts.
+
+    \b
+    Example:
+      sphconv list
+    """
+    from .fields import FIELDS
+    from .kernels import KERNELS
+    from .methods import METHODS
+    from .particles import LAYOUTS
+
+    click.echo("methods (name, paper equation, exact polynomial degree, fewest neighbours, form):")
+    for m in METHODS.values():
+        deg = "none" if m.degree < 0 else str(m.degree)
+        click.echo(f"  {m.name:<10} {m.equation:<34} degree {deg:<4} min nbrs {m.min_neighbours:<2} "
+                   f"{m.form:<6} {m.description}")
+    click.echo("\nkernels (name, natural kappa, 1D normalisation):")
+    for k in KERNELS.values():
+        click.echo(f"  {k.name:<15} kappa {k.kappa:<4g} sigma {k.sigma:<10.6g} {k.note}")
+    click.echo("\nfunctions (name, formula, parameters with defaults):")
+    for f in FIELDS.values():
+        click.echo(f"  {f.name:<6} {f.formula:<36} {f.params}")
+    click.echo("\nlayouts: " + ", ".join(LAYOUTS))
+
+
+@main.command()
+def info():
+    """Print versions, CPU and thread count (what every manifest records).
+
+    \b
+    Example:
+      sphconv info
+    """
+    from .store import machine_info
+
+    for k, v in machine_info().items():
+        click.echo(f"{k:>16}: {v}")
+
+
+@main.command()
+@click.argument("results_dir", required=False, type=click.Path(file_okay=False))
+@click.option("--format", "formats", multiple=True, type=click.Choice(["png", "pdf", "svg"]),
+              default=("png", "pdf"), show_default=True, help="Figure formats (repeatable).")
+def plot(results_dir, formats):
+    """Draw the figures of a finished run (and write its slopes table).
+
+    RESULTS_DIR defaults to the most recently written folder under results/.
+
+    \b
+    Example:
+      sphconv plot results/paper --format png --format svg
+    """
+    from .analysis import write_slopes
+    from .plots import plot_results
+
+    root = Path(results_dir) if results_dir else _default_results()
+    write_slopes(root)
+    for path in plot_results(root, formats=tuple(formats)):
+        click.echo(str(path))
+
+
+@main.command()
+@click.argument("results_dir", required=False, type=click.Path(file_okay=False))
+def check(results_dir):
+    """Check the claims (expectations) of the study against its tables; exit 1 if one fails.
+
+    \b
+    Example:
+      sphconv check results/paper
+    """
+    from .claims import check as run_check, format_check
+
+    root = Path(results_dir) if results_dir else _default_results()
+    df = run_check(root)
+    click.echo(format_check(df))
+    if (df["verdict"] == "fail").any():
+        sys.exit(EXIT_FAILED)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    main()

@@ -1,0 +1,192 @@
+"""The study engine end to end on configs/smoke.toml, through the click CLI."""
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from click.testing import CliRunner
+
+import sphconv
+from sphconv.cli import main
+from sphconv.config import load_study
+from sphconv.study import expand
+
+SMOKE = "configs/smoke.toml"
+
+
+def _run(*args):
+    return CliRunner().invoke(main, list(args), catch_exceptions=False)
+
+
+@pytest.fixture(scope="module")
+def smoke(tmp_path_factory):
+    out = tmp_path_factory.mktemp("smoke")
+    res = _run("run", SMOKE, "--out", str(out), "--quiet")
+    assert res.exit_code == 0, res.output
+    return out
+
+
+def test_tables_exist_and_agree(smoke):
+    pq = pd.read_parquet(smoke / "cases.parquet")
+    csv = pd.read_csv(smoke / "cases.csv", keep_default_na=True)
+    _, unique = expand(load_study(SMOKE))
+    assert len(pq) == len(unique)  # smoke's scenes share no case
+    assert list(pq.columns) == list(csv.columns)
+    for col in ("rmse", "rmse_interior", "time_s", "dx", "eta"):
+        np.testing.assert_allclose(pq[col].to_numpy(), csv[col].to_numpy(), rtol=1e-15, equal_nan=True)
+    assert (pq["method"] == csv["method"]).all()
+    required = ("scene function method kernel kappa eta layout jitter seed dx n_particles rmse "
+                "rmse_interior max_error n_nonfinite n_singular cond_max time_s time_min_s repeats "
+                "compile_s threads status").split()
+    assert not set(required) - set(pq.columns)
+    assert set(pq["status"]) <= {"ok", "roundoff", "singular"}
+
+
+def test_manifest_is_complete(smoke):
+    m = json.loads((smoke / "manifest.json").read_text())
+    for key in ("config_text", "config_hash", "git_commit", "git_dirty", "python", "numpy", "numba",
+                "llvmlite", "pandas", "pyarrow", "cpu", "threads", "started", "finished"):
+        assert key in m, key
+    assert m["config_text"] == Path(SMOKE).read_text()
+    assert [s["name"] for s in m["scenes"]] == ["quadratic", "cubic"]
+
+
+def test_rmse_matches_the_python_api(smoke):
+    df = pd.read_parquet(smoke / "cases.parquet")
+    for _, row in df.sample(6, random_state=1).iterrows():
+        x, vol = sphconv.make_particles(row.layout, row.a, row.b, row.dx)
+        p = json.loads(row.function_params)["p"]
+        res = sphconv.gradient(row.method, x, vol, (x - 1) ** p, row.eta * row.dx, kernel=row.kernel)
+        rmse = np.sqrt(np.mean((res.grad - p * (x - 1) ** (p - 1)) ** 2))
+        # Same code, same inputs, same order of summation: equal to the last bit.
+        assert rmse == row.rmse or (np.isnan(rmse) and np.isnan(row.rmse))
+
+
+def test_second_run_recomputes_nothing_and_force_does(smoke):
+    res = _run("run", SMOKE, "--out", str(smoke))
+    assert res.exit_code == 0
+    assert "0 computed" in res.output
+    res = _run("run", SMOKE, "--out", str(smoke), "--force")
+    n = len(pd.read_parquet(smoke / "cases.parquet"))
+    assert f"{n} computed" in res.output
+
+
+def test_dry_run_lists_without_computing(tmp_path):
+    res = _run("run", SMOKE, "--out", str(tmp_path / "d"), "--dry-run")
+    assert res.exit_code == 0
+    assert "would run" in res.output and "rk2" in res.output
+    assert not (tmp_path / "d" / "cases.parquet").exists()
+
+
+def test_particles_option_writes_per_particle_values(tmp_path):
+    out = tmp_path / "p"
+    res = _run("run", SMOKE, "--out", str(out), "-q", "--particles", "method=rk2,eta=2,dx=0.05")
+    assert res.exit_code == 0, res.output
+    files = list((out / "particles").glob("*.parquet"))
+    assert len(files) == 2  # rk2, eta = 2, dx = 0.05 in both scenes (quadratic and cubic)
+    part = pd.read_parquet(files[0])
+    assert {"x", "f", "exact", "gradient", "error", "cond", "flag"} <= set(part.columns)
+    np.testing.assert_array_equal(part["error"], part["gradient"] - part["exact"])
+
+
+@pytest.mark.parametrize("args,msg", [
+    (["run", "configs/nope.toml"], "no such file"),
+    (["run", SMOKE, "--particles", "methd=rk2"], "did you mean 'method'"),
+])
+def test_usage_errors_exit_2(args, msg, tmp_path):
+    res = CliRunner().invoke(main, args + ["--out", str(tmp_path / "u")])
+    assert res.exit_code == 2, res.output
+    assert msg in res.output
+
+
+def test_config_error_exit_2_names_key(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text(Path(SMOKE).read_text().replace('"rk1", "rk2"]', '"rk1", "rk3x"]'))
+    res = CliRunner().invoke(main, ["run", str(bad), "--out", str(tmp_path / "o")])
+    assert res.exit_code == 2
+    assert "scenes[1].methods[1]" in res.output and "Traceback" not in res.output
+
+
+def test_a_failed_case_is_recorded_and_the_run_goes_on(tmp_path, monkeypatch):
+    from sphconv import study as study_mod
+
+    real = study_mod.evaluate_case
+
+    def flaky(case, *a, **k):
+        if case.method == "cgck" and case.dx == 0.05:
+            raise RuntimeError("injected failure")
+        return real(case, *a, **k)
+
+    monkeypatch.setattr(study_mod, "evaluate_case", flaky)
+    res = _run("run", SMOKE, "--out", str(tmp_path / "f"), "-q")
+    assert res.exit_code == 1
+    df = pd.read_parquet(tmp_path / "f" / "cases.parquet")
+    bad = df[df.status == "failed"]
+    assert len(bad) == 2 and (bad.method == "cgck").all()  # eta 1 and 2 at dx = 0.05
+    assert bad.message.str.contains("injected failure").all()
+    assert (df.status != "failed").sum() == len(df) - 2
+
+
+def _slow_config(tmp_path):
+    # Same smoke cases with a larger timing budget, so the run lasts long enough to kill.
+    text = Path(SMOKE).read_text().replace("budget_s = 0.01, min_repeats = 2, max_repeats = 5",
+                                           "budget_s = 0.15, min_repeats = 2, max_repeats = 100000")
+    cfg = tmp_path / "slow.toml"
+    cfg.write_text(text)
+    return cfg
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL])
+def test_killed_run_resumes_with_every_case_once(tmp_path, sig):
+    cfg = _slow_config(tmp_path)
+    out = tmp_path / "k"
+    cache = out / "cache" / "cases.jsonl"
+    exe = [sys.executable, "-m", "sphconv.cli", "run", str(cfg), "--out", str(out), "-q"]
+    proc = subprocess.Popen(exe, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    deadline = time.time() + 120
+    while time.time() < deadline:
+        if cache.exists() and len(cache.read_text().splitlines()) >= 4:
+            break
+        time.sleep(0.05)
+    os.kill(proc.pid, sig)
+    proc.wait(timeout=60)
+    n_done = len(cache.read_text().splitlines())
+    _, unique = expand(load_study(cfg))
+    assert 4 <= n_done < len(unique), "the kill must land mid-study"
+    if sig == signal.SIGTERM:
+        assert proc.returncode == 130
+        assert len(pd.read_parquet(out / "cases.parquet")) == n_done  # tables of what finished
+    res = subprocess.run(exe, capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stdout + res.stderr
+    df = pd.read_parquet(out / "cases.parquet")
+    assert len(df) == len(unique) and df.case_id.is_unique
+    keys = [json.loads(line)["key"] for line in cache.read_text().splitlines()]
+    assert len(keys) == len(set(keys)) == len(unique)  # nothing computed twice
+
+
+def test_second_run_on_a_locked_folder_is_refused(tmp_path):
+    out = tmp_path / "l"
+    out.mkdir()
+    (out / ".lock").write_text(f"{os.getpid()} {os.uname().nodename} now")
+    res = CliRunner().invoke(main, ["run", SMOKE, "--out", str(out)])
+    assert res.exit_code == 2
+    assert "another sphconv run" in res.output
+
+
+def test_corrupt_cache_line_is_reported_and_recomputed(tmp_path):
+    out = tmp_path / "c"
+    assert _run("run", SMOKE, "--out", str(out), "-q").exit_code == 0
+    cache = out / "cache" / "cases.jsonl"
+    lines = cache.read_text().splitlines()
+    lines[0] = lines[0].replace('"rmse": ', '"rmse": 1', 1)  # a flipped digit
+    lines[1] = lines[1][: len(lines[1]) // 2]                # a torn write
+    cache.write_text("\n".join(lines) + "\n")
+    res = _run("run", SMOKE, "--out", str(out))
+    assert "2 corrupt cache entries" in res.output
+    assert "2 computed" in res.output
