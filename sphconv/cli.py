@@ -59,7 +59,11 @@ def main():
               help="Numba threads (default: all cores).")
 @click.option("--allow-large", is_flag=True,
               help="Run even when the memory estimate exceeds half of the available memory.")
-def run(config, out, force, dry_run, quiet, particles, threads, allow_large):
+@click.option("--max-levels", type=click.IntRange(min=1), default=None,
+              help="Keep only the N coarsest dx levels of every scene (a reduced run).")
+@click.option("--budget", type=click.FloatRange(min=0.0), default=None,
+              help="Override every scene's timing budget in seconds (0: the minimum repeats).")
+def run(config, out, force, dry_run, quiet, particles, threads, allow_large, max_levels, budget):
     """Run the study in CONFIG (a TOML file) and write tidy tables of error and run time.
 
     Cases already in the cache with the same parameters and code version are
@@ -74,7 +78,9 @@ def run(config, out, force, dry_run, quiet, particles, threads, allow_large):
     from .store import Store
     from .study import parse_particles_filter, run_study
 
-    study = load_study(config)
+    from .config import reduced
+
+    study = reduced(load_study(config), max_levels=max_levels, budget_s=budget)
     conds = parse_particles_filter(particles)
     root = Path(out or study.out or Path("results") / study.name)
     if threads is not None:
@@ -213,6 +219,24 @@ def check(results_dir):
     click.echo(format_check(df))
     if (df["verdict"] == "fail").any():
         sys.exit(EXIT_FAILED)
+
+
+@main.command()
+@click.argument("results_dir", required=False, type=click.Path(file_okay=False))
+def matrix(results_dir):
+    """Print the stability matrix (scene x method: worst status) and write stability.md.
+
+    \b
+    Example:
+      sphconv run configs/stress.toml && sphconv matrix results/stress
+    """
+    from .stability import stability_matrix
+    from .store import read_cases
+
+    root = Path(results_dir) if results_dir else _default_results()
+    text = stability_matrix(read_cases(root))
+    (root / "stability.md").write_text(text)
+    click.echo(text)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -12,8 +12,8 @@ File layout (the README's configuration reference explains every key)::
     [study]            name, description, out
     [defaults]         any scene setting below, applied to every scene
     [[scenes]]         name, title, description, functions, methods, eta, dx,
-                       domain, layout, jitter, ratio, base, seeds, kernel, kappa,
-                       volumes, cond_limit, timing, figures, expect
+                       domain, layout, jitter, ratio, base, gap, seeds, kernel,
+                       kappa, volumes, cond_limit, singular, timing, figures, expect
 """
 from __future__ import annotations
 
@@ -21,7 +21,7 @@ import hashlib
 import math
 import re
 import sys
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 if sys.version_info >= (3, 11):
@@ -34,9 +34,10 @@ from .fields import FIELDS, FieldSpec, make_field
 from .kernels import KERNELS
 from .methods import METHODS
 from .particles import LAYOUTS, n_intervals
+from .policy import POLICIES, check_policy
 from .util import did_you_mean
 
-__all__ = ["Study", "Scene", "Timing", "load_study", "parse_study", "SCENE_KEYS"]
+__all__ = ["Study", "Scene", "Timing", "load_study", "parse_study", "reduced", "SCENE_KEYS"]
 
 _NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
 
@@ -64,11 +65,13 @@ class Scene:
     jitter: tuple[float, ...]
     ratio: float
     base: str
+    gap: float
     seeds: tuple[int, ...]
     kernels: tuple[str, ...]
     kappa: float | None
     volumes: str | None
     cond_limit: float
+    singular: str
     timing: Timing
     figures: tuple = ()
     expect: tuple = ()
@@ -161,8 +164,8 @@ def _check_keys(ctx, key, table, allowed):
 # ------------------------------------------------------------------- parsing
 
 SCENE_KEYS = ("name", "title", "description", "functions", "methods", "eta", "dx", "domain",
-              "layout", "jitter", "ratio", "base", "seeds", "kernel", "kappa", "volumes",
-              "cond_limit", "timing", "figures", "expect")
+              "layout", "jitter", "ratio", "base", "gap", "seeds", "kernel", "kappa", "volumes",
+              "cond_limit", "singular", "timing", "figures", "expect")
 _DEFAULTABLE = tuple(k for k in SCENE_KEYS if k not in ("name", "title", "description", "expect"))
 _BUILTIN_DEFAULTS = {
     "domain": [0.0, 2.0],
@@ -170,6 +173,8 @@ _BUILTIN_DEFAULTS = {
     "jitter": 0.25,
     "ratio": 1.05,
     "base": "nodes",
+    "gap": 1e-12,
+    "singular": "nan",
     "seeds": [0],
     "kernel": "cubic_spline",
     "cond_limit": 1e12,
@@ -290,6 +295,11 @@ def _scene(ctx, i, raw, defaults):
     volumes = merged.get("volumes")
     if volumes is not None:
         volumes = _choice(ctx, k("volumes"), volumes, ("uniform", "voronoi"), "volume rule")
+    singular = _choice(ctx, k("singular"), merged["singular"], POLICIES, "singular policy")
+    for j, m in enumerate(methods):
+        why = check_policy(singular, m)
+        if why:
+            ctx.fail(k("singular"), why + "; use singular = \"fallback\" or \"nan\" for it")
     figures = merged["figures"]
     expect = raw.get("expect", [])
     from . import claims, plots  # late: they import pandas and matplotlib
@@ -315,6 +325,9 @@ def _scene(ctx, i, raw, defaults):
         jitter=jitter if layout == "jittered" else (0.0,),
         ratio=_number(ctx, k("ratio"), merged["ratio"], positive=True) if layout == "graded" else 1.0,
         base=_choice(ctx, k("base"), merged["base"], ("nodes", "cells"), "jitter base"),
+        gap=_number(ctx, k("gap"), merged["gap"], positive=True, hi=1.0, hi_open=True)
+        if layout == "pinched" else 0.0,
+        singular=singular,
         seeds=seeds if layout in ("jittered", "random") else (0,),
         kernels=kernels,
         kappa=kappa,
@@ -360,6 +373,20 @@ def parse_study(text: str, path: str = "<string>") -> Study:
         _str(ctx, "study.out", out)
     return Study(name=name, description=_str(ctx, "study.description", st.get("description", "")),
                  out=out, path=str(path), text=text, scenes=scenes)
+
+
+def reduced(study: Study, max_levels: int | None = None, budget_s: float | None = None) -> Study:
+    """The same study with only the ``max_levels`` coarsest dx of each scene and/or
+    another timing budget (a quick run); the config text is kept, marked as reduced."""
+    if max_levels is None and budget_s is None:
+        return study
+    scenes = []
+    for s in study.scenes:
+        dx = tuple(sorted(s.dx, reverse=True)[:max_levels]) if max_levels else s.dx
+        timing = s.timing if budget_s is None else replace(s.timing, budget_s=budget_s)
+        scenes.append(replace(s, dx=dx, timing=timing))
+    note = f"# reduced run: max_levels={max_levels}, budget_s={budget_s}\n"
+    return replace(study, scenes=tuple(scenes), text=note + study.text)
 
 
 def load_study(path) -> Study:

@@ -13,6 +13,8 @@ Contract
 * ``graded``    N intervals growing geometrically by ``ratio`` from a to b (mean
                 spacing dx).
 * ``random``    N + 1 sorted uniform positions in [a, b], seeded.
+* ``pinched``   nodes with the middle node moved to ``gap * dx`` from its right
+                neighbour: two particles almost coincident (stress test).
 
 Volumes: ``volumes="uniform"`` gives V_j = dx (the paper's dx_j; on nodes the sum is
 (N + 1) dx = b - a + dx); ``"voronoi"`` gives half-gaps clipped to [a, b], which sum
@@ -73,6 +75,17 @@ def _graded(a, b, n, dx, rng, ratio=1.05):
     return x
 
 
+def _pinched(a, b, n, dx, rng, gap=1e-12):
+    if not 0.0 < gap < 1.0:
+        raise ValueError(f"pinched gap must be in (0, 1) (a fraction of dx); got {gap!r}")
+    if n < 3:
+        raise ValueError("a pinched layout needs at least 3 intervals")
+    x = _nodes(a, b, n, dx, rng)
+    m = n // 2
+    x[m] = x[m + 1] - gap * dx
+    return x
+
+
 def _random(a, b, n, dx, rng):
     return np.sort(rng.uniform(a, b, size=n + 1))
 
@@ -83,6 +96,7 @@ LAYOUTS = {
     "jittered": _jittered,
     "graded": _graded,
     "random": _random,
+    "pinched": _pinched,
 }
 UNIFORM_LAYOUTS = ("nodes", "cells")
 

@@ -114,6 +114,7 @@ class Store:
         raise UserError(f"could not take the lock {self.lock_path}")  # pragma: no cover
 
     def release(self):
+        self.sync()
         if self._locked:
             self.lock_path.unlink(missing_ok=True)
             self._locked = False
@@ -148,11 +149,17 @@ class Store:
         return rows, bad
 
     def append_cache(self, key: str, row: dict):
+        """Append one finished case.  The line reaches the OS before this returns, so a
+        killed process loses nothing; an fsync per case (against an OS crash) would cost
+        more than a small case itself, so ``sync`` does it once at the end of a run."""
         line = json.dumps({"key": key, "row": row, "sha": _row_sha(row)}) + "\n"
         with open(self.cache_path, "a", encoding="utf-8") as fh:
             fh.write(line)
-            fh.flush()
-            os.fsync(fh.fileno())
+
+    def sync(self):
+        if self.cache_path.exists():
+            with open(self.cache_path, "a", encoding="utf-8") as fh:
+                os.fsync(fh.fileno())
 
     # ----------------------------------------------------------------- tables
     def particles_path(self, key: str) -> Path:

@@ -34,6 +34,7 @@ from .errors import UserError
 from .fields import FieldSpec, make_field
 from .kernels import get_kernel
 from .particles import make_particles, n_intervals, UNIFORM_LAYOUTS
+from .policy import apply_policy
 
 __all__ = ["Case", "expand", "evaluate_case", "run_study", "code_version", "RunSummary",
            "BYTES_PER_PARTICLE"]
@@ -42,7 +43,7 @@ __all__ = ["Case", "expand", "evaluate_case", "run_study", "code_version", "RunS
 #: cond, flag, error and temporaries), used for the up-front memory estimate.
 BYTES_PER_PARTICLE = 112
 _EPS = np.finfo(np.float64).eps
-_CODE_MODULES = ("kernels", "particles", "neighbours", "methods", "api", "fields", "study")
+_CODE_MODULES = ("kernels", "particles", "neighbours", "methods", "api", "fields", "policy", "study")
 
 
 def code_version() -> str:
@@ -69,17 +70,29 @@ class Case:
     jitter: float
     ratio: float
     base: str
+    gap: float
     seed: int
     a: float
     b: float
     dx: float
     volumes: str
     cond_limit: float
+    singular: str
 
     @property
     def particles_key(self):
-        return (self.layout, self.jitter, self.ratio, self.base, self.seed, self.a, self.b,
-                self.dx, self.volumes)
+        return (self.layout, self.jitter, self.ratio, self.base, self.gap, self.seed, self.a,
+                self.b, self.dx, self.volumes)
+
+    @property
+    def layout_params(self) -> dict:
+        if self.layout == "jittered":
+            return {"jitter": self.jitter, "base": self.base}
+        if self.layout == "graded":
+            return {"ratio": self.ratio}
+        if self.layout == "pinched":
+            return {"gap": self.gap}
+        return {}
 
     @property
     def windows_key(self):
@@ -118,8 +131,9 @@ def _scene_cases(scene: Scene):
                                 yield Case(fspec.label, fspec.name, fspec.params_json, method,
                                            kname, float(kappa), float(eta), scene.layout,
                                            float(jitter), float(scene.ratio), scene.base,
-                                           int(seed), scene.domain[0], scene.domain[1],
-                                           float(dx), vol, float(scene.cond_limit))
+                                           float(scene.gap), int(seed), scene.domain[0],
+                                           scene.domain[1], float(dx), vol,
+                                           float(scene.cond_limit), scene.singular)
 
 
 def expand(study: Study):
@@ -157,11 +171,18 @@ def evaluate_case(case: Case, prepared, f, exact, timing: Timing, threads: int):
     x = prepared[0]
     kern = prepared[2]
     call, res = bind(case.method, prepared, f, case.h, case.cond_limit)
+    fixed = {"n": 0, "used": ""}
+
+    def evaluate():  # what is timed: the jitted gradient and the singular policy
+        call()
+        fixed["n"], fixed["used"] = apply_policy(case.singular, case.method, prepared, f,
+                                                 case.h, case.cond_limit, res)
+
     t0 = time.perf_counter()
-    call()  # the first call compiles (or loads from Numba's cache); its result is kept
+    evaluate()  # the first call compiles (or loads from Numba's cache); its result is kept
     first = time.perf_counter() - t0
     grad = res.grad.copy()
-    times = _time(call, timing)
+    times = _time(evaluate, timing)
     if not np.array_equal(grad, res.grad, equal_nan=True):
         raise RuntimeError("repeated evaluations gave different results")
     err = grad - exact
@@ -176,8 +197,10 @@ def evaluate_case(case: Case, prepared, f, exact, timing: Timing, threads: int):
     n_sing = res.n_singular
     n_nonfinite = int(np.count_nonzero(~finite))
     rmse_finite = _rms(err[finite])
-    if n_sing:
+    if n_nonfinite and n_sing:
         status = "singular"
+    elif n_sing and fixed["n"]:
+        status = "fallback"
     elif n_nonfinite:
         status = "nonfinite"
     elif rmse_finite <= 10.0 * floor:
@@ -198,6 +221,7 @@ def evaluate_case(case: Case, prepared, f, exact, timing: Timing, threads: int):
         time_s=float(np.median(times)), time_min_s=float(times.min()), time_max_s=float(times.max()),
         time_iqr_s=float(q3 - q1), repeats=int(times.size),
         compile_s=max(0.0, first - float(np.median(times))), threads=int(threads),
+        n_fixed=int(fixed["n"]), fallback=fixed["used"],
         status=status, message="",
     )
     del numba
@@ -211,7 +235,7 @@ def _failed_row(case: Case, exc: BaseException, threads: int):
                 n_singular=0, n_few=0, n_illcond=0, cond_max=nan, nbr_min=0, nbr_max=0,
                 n_pairs=0, roundoff_floor=nan, time_s=nan, time_min_s=nan, time_max_s=nan,
                 time_iqr_s=nan, repeats=0, compile_s=nan, threads=int(threads),
-                status="failed", message=f"{type(exc).__name__}: {exc}")
+                n_fixed=0, fallback="", status="failed", message=f"{type(exc).__name__}: {exc}")
 
 
 # -------------------------------------------------------------------- running
@@ -334,13 +358,8 @@ def run_study(study: Study, store, *, force=False, dry_run=False, particles=None
         for pkey, groups in by_particles.items():
             first = next(iter(groups.values()))[0]
             try:
-                params = {}
-                if first.layout == "jittered":
-                    params = {"jitter": first.jitter, "base": first.base}
-                elif first.layout == "graded":
-                    params = {"ratio": first.ratio}
                 x, vol = make_particles(first.layout, first.a, first.b, first.dx, seed=first.seed,
-                                        volumes=first.volumes, **params)
+                                        volumes=first.volumes, **first.layout_params)
             except Exception as exc:  # a failed set-up fails its cases, the run goes on
                 for cases in groups.values():
                     for c in cases:

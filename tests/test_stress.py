@@ -1,0 +1,75 @@
+"""configs/stress.toml, reduced (3 coarsest dx levels, minimum repeats): every case says
+what happened, and no case reports a silent wrong number."""
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+from click.testing import CliRunner
+
+from sphconv.cli import main
+from sphconv.methods import METHODS
+from sphconv.stability import STATUS_ORDER, stability_matrix
+
+
+@pytest.fixture(scope="module")
+def stress(tmp_path_factory):
+    out = tmp_path_factory.mktemp("stress")
+    res = CliRunner().invoke(main, ["run", "configs/stress.toml", "--out", str(out), "-q",
+                                    "--max-levels", "3", "--budget", "0"], catch_exceptions=False)
+    assert res.exit_code == 0, res.output
+    return pd.read_parquet(out / "cases.parquet")
+
+
+def test_every_case_has_a_status_and_none_failed(stress):
+    assert set(stress.status) <= set(STATUS_ORDER)
+    assert not (stress.status == "failed").any(), stress[stress.status == "failed"].message.tolist()
+    # A NaN that no flag explains would be a bug in a method, not a property of the case.
+    assert not (stress.status == "nonfinite").any()
+    assert (stress.n_nonfinite <= stress.n_singular).all()
+
+
+def test_flags_and_nans_agree(stress):
+    sing = stress[stress.status == "singular"]
+    assert (sing.n_singular > 0).all() and sing.rmse.isna().all()
+    fine = stress[stress.status.isin(["ok", "roundoff"])]
+    assert (fine.n_singular == 0).all() and np.isfinite(fine.rmse).all()
+    fixed = stress[stress.status == "fallback"]
+    assert len(fixed) and (fixed.n_fixed == fixed.n_singular).all() and np.isfinite(fixed.rmse).all()
+
+
+def test_exact_degree_cases_reproduce_or_are_flagged(stress):
+    """Where the diagnostics say ok, a polynomial of degree <= the method's exact degree
+    must come out at round-off level: status 'roundoff' (within 10x the floor estimate)."""
+    rows = []
+    for _, r in stress.iterrows():
+        params = json.loads(r.function_params)
+        if r.function_name != "power" or r.status in ("singular", "fallback"):
+            continue
+        if params["p"] <= METHODS[r.method].degree:
+            rows.append((r.scene, r.method, r.function, r.dx, r.status, r.rmse, r.roundoff_floor))
+    assert len(rows) > 50  # the check must actually cover many cases
+    bad = [row for row in rows if row[4] != "roundoff"]
+    assert not bad, bad[:5]
+
+
+def test_edge_support_is_singular_for_every_correction(stress):
+    """eta = 0.5, kappa = 2 on nodes: the support holds the particle alone."""
+    edge = stress[stress.scene == "edge_support"]
+    corrected = edge[edge.method != "sph_diff"]
+    assert len(corrected) and (corrected.status == "singular").all()
+    assert (corrected.n_singular == corrected.n_particles).all()
+
+
+def test_large_offset_costs_digits_in_direct_sums(stress):
+    """f = (x-1)^2 + C: rk2 sums f_j directly, so its error grows like eps * C / h."""
+    off = stress[(stress.scene == "offset") & (stress.method == "rk2")]
+    err = off.groupby("function").rmse.max()
+    assert err["power(offset=1000000000000,p=2)"] > 1e6 * err["power(p=2)"]
+
+
+def test_stability_matrix_names_every_scene(stress):
+    text = stability_matrix(stress)
+    for scene in stress.scene.unique():
+        assert f"| {scene} |" in text
+    assert "**singular**" in text
