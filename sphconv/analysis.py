@@ -1,0 +1,578 @@
+"""Observed order of accuracy, work-precision fronts and cheapest-method tables.
+
+Everything here reads the tidy ``cases`` table that ``sphconv run`` writes (one row
+per scene and case) and returns new tables; nothing is drawn.  plots.py and
+claims.py consume the tables written by :func:`write_slopes`.
+
+Series and points
+-----------------
+A *series* is the set of rows that agree on every key in :data:`SERIES_KEYS`
+(scene, function, method, kernel, kappa, eta, layout, jitter, ratio, volumes, a, b,
+cond_limit): everything but the resolution (dx, n_particles, h), the seed, timings
+and errors.  Within a series the rows of one dx (one per seed) form a *point*:
+its ``value`` is the geometric mean of the error column over the seeds, with the
+spread kept as ``value_min``/``value_max``; its ``time_s`` is the median of the
+seeds' medians; its ``status`` is the worst of the seeds' statuses.
+
+Each point gets a ``mark``:
+
+* ``used``           inside the fit window;
+* ``roundoff``       in the round-off regime: its error is at most
+  :data:`ROUNDOFF_FACTOR` (10) times the case's ``roundoff_floor`` (the same rule
+  the engine uses for status "roundoff"), or the engine said "roundoff", or the
+  error is exactly 0; and every point finer than the coarsest such point, because
+  round-off only grows as dx shrinks (the floor goes like 1/h) while the
+  truncation error falls, so once a series reaches the floor it stays there; and
+  the points next to it that rule 3a leaves out;
+* ``preasymptotic``  a coarse level dropped because the local slopes were still
+  drifting (rule 3b);
+* ``singular`` / ``nonfinite`` / ``failed``  the point's status: some particle was
+  flagged, a non-finite value appeared, or the case raised;
+* ``undefined``      status fine but the error column is NaN (e.g. rmse_interior
+  when no particle's support fits in [a, b]);
+* ``no_fit``         a valid point of a series that gets no slope (because another
+  of its points is singular, or too few points remain).
+
+Fitting rule
+------------
+1. A series with any singular, non-finite or failed point gets no slope (NaN)
+   and a ``reason`` naming the status and the dx levels; an incomplete series
+   would give a slope that describes only the levels that happened to work.
+2. Round-off points are left out.  If nothing else is left the reason is
+   "round-off": the method reproduces the function to machine precision.
+3. Drift trimming, with the remaining points ordered coarse to fine, their
+   successive local slopes ``s_1, s_2, ...`` and the tolerance
+   ``tol = max(PREASYMPTOTIC_ABS_TOL, PREASYMPTOTIC_REL_TOL * |median|)`` (0.25 in
+   slope units, or 10% of the slope for high orders), never leaving fewer than
+   :data:`MIN_FIT_POINTS` points:
+
+   a. next to round-off: if the series reaches the round-off regime, drop the
+      finest remaining point (marked ``roundoff``) while its local slope differs
+      from the median of the coarser ones by more than ``tol``; the 10x rule
+      leaves points whose error is still a few percent round-off, and they bend
+      the last local slope.  The fine end is never trimmed otherwise: it is the
+      asymptotic regime the slope is about.
+   b. pre-asymptotic: drop the coarsest point (marked ``preasymptotic``) while its
+      local slope ``s_1`` differs from the median of the finer ones by more than
+      ``tol``.
+4. Least squares of log(value) on log(dx) over what is left gives ``slope``,
+   ``intercept`` (value ~ exp(intercept) * dx^slope), the slope's standard error
+   and its 95% interval from Student's t with n - 2 degrees of freedom (two points
+   give a slope but no interval).  ``slope_all`` is the same fit over every valid
+   point with a positive error (round-off and pre-asymptotic included), kept beside
+   it so a reader can see what the window changed.
+
+Work precision
+--------------
+:func:`work_precision` marks the Pareto front of (time_s, value) per scene and
+function (errors of different functions are not comparable): a point is on the
+front unless another point is at least as fast and at least as accurate, and
+strictly better in one of the two.  Singular, non-finite and failed points are
+never on the front.
+"""
+from __future__ import annotations
+
+import json
+import math
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+__all__ = [
+    "SERIES_KEYS", "ERROR_COLUMNS", "BROKEN_STATUSES", "ROUNDOFF_FACTOR", "MIN_FIT_POINTS",
+    "PREASYMPTOTIC_ABS_TOL", "PREASYMPTOTIC_REL_TOL", "CONFIDENCE",
+    "read_cases", "series_keys", "aggregate_seeds", "analyse", "fit_points", "slopes",
+    "fit_loglog", "t_quantile", "work_precision", "cheapest_table", "write_slopes",
+    "write_analysis",
+]
+
+SERIES_KEYS = ("scene", "function", "method", "kernel", "kappa", "eta", "layout", "jitter",
+               "ratio", "volumes", "a", "b", "cond_limit")
+ERROR_COLUMNS = ("rmse", "rmse_finite", "rmse_interior", "max_error", "l1")
+BROKEN_STATUSES = ("singular", "nonfinite", "failed")
+#: A point whose error is within this factor of its round-off floor is in the round-off
+#: regime; 10 matches the engine's status "roundoff" (rmse_finite <= 10 roundoff_floor).
+ROUNDOFF_FACTOR = 10.0
+#: Fewest points the pre-asymptotic trimming leaves (three give a slope with an interval).
+MIN_FIT_POINTS = 3
+#: A coarse local slope further than this from the median of the finer ones is pre-asymptotic.
+PREASYMPTOTIC_ABS_TOL = 0.25
+#: ... or further than this fraction of that median, for high orders (0.1 * 6 = 0.6).
+PREASYMPTOTIC_REL_TOL = 0.10
+CONFIDENCE = 0.95
+
+# worst first; a point takes the worst status among its seeds ("ok" beats "roundoff",
+# so one seed above the floor keeps the point out of the round-off regime)
+_STATUS_RANK = {"failed": 0, "nonfinite": 1, "singular": 2, "ok": 3, "roundoff": 4}
+_POINT_KEYS = ("dx",)
+
+
+# ------------------------------------------------------------------ statistics
+
+
+def _betacf(a: float, b: float, x: float) -> float:
+    """Continued fraction of the incomplete beta function (modified Lentz)."""
+    tiny = 1e-300
+    qab, qap, qam = a + b, a + 1.0, a - 1.0
+    c, d = 1.0, 1.0 - qab * x / qap
+    d = 1.0 / (d if abs(d) > tiny else tiny)
+    h = d
+    for m in range(1, 500):
+        m2 = 2 * m
+        aa = m * (b - m) * x / ((qam + m2) * (a + m2))
+        d = 1.0 + aa * d
+        d = 1.0 / (d if abs(d) > tiny else tiny)
+        c = 1.0 + aa / c
+        c = c if abs(c) > tiny else tiny
+        h *= d * c
+        aa = -(a + m) * (qab + m) * x / ((a + m2) * (qap + m2))
+        d = 1.0 + aa * d
+        d = 1.0 / (d if abs(d) > tiny else tiny)
+        c = 1.0 + aa / c
+        c = c if abs(c) > tiny else tiny
+        delta = d * c
+        h *= delta
+        if abs(delta - 1.0) < 1e-15:
+            break
+    return h
+
+
+def _betainc(a: float, b: float, x: float) -> float:
+    """Regularised incomplete beta function I_x(a, b)."""
+    if x <= 0.0:
+        return 0.0
+    if x >= 1.0:
+        return 1.0
+    front = math.exp(math.lgamma(a + b) - math.lgamma(a) - math.lgamma(b)
+                     + a * math.log(x) + b * math.log1p(-x))
+    if x < (a + 1.0) / (a + b + 2.0):
+        return front * _betacf(a, b, x) / a
+    return 1.0 - front * _betacf(b, a, 1.0 - x) / b
+
+
+def _t_cdf(t: float, df: float) -> float:
+    tail = 0.5 * _betainc(0.5 * df, 0.5, df / (df + t * t))
+    return 1.0 - tail if t >= 0 else tail
+
+
+@lru_cache(maxsize=256)
+def t_quantile(p: float, df: float) -> float:
+    """Quantile of Student's t distribution (e.g. p = 0.975 for a two-sided 95% interval).
+
+    Bisection on the CDF, written through the regularised incomplete beta function;
+    accurate to about 1e-12 (scipy is not a dependency).
+    """
+    if not (0.0 < p < 1.0) or not df > 0:
+        raise ValueError(f"t_quantile needs 0 < p < 1 and df > 0; got p={p!r}, df={df!r}")
+    if p < 0.5:
+        return -t_quantile(1.0 - p, df)
+    if p == 0.5:
+        return 0.0
+    hi = 1.0
+    while _t_cdf(hi, df) < p:
+        hi *= 2.0
+    lo = 0.0
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if _t_cdf(mid, df) < p:
+            lo = mid
+        else:
+            hi = mid
+        if hi - lo <= 1e-13 * max(1.0, hi):
+            break
+    return 0.5 * (lo + hi)
+
+
+def fit_loglog(dx, value, confidence: float = CONFIDENCE) -> dict:
+    """Least squares of log(value) on log(dx).
+
+    Returns ``slope, intercept, stderr, ci_low, ci_high, n``; NaN where undefined
+    (fewer than two points or a single dx; the interval needs three points).
+    """
+    x = np.log(np.asarray(dx, dtype=float))
+    y = np.log(np.asarray(value, dtype=float))
+    n = int(x.size)
+    out = {"slope": math.nan, "intercept": math.nan, "stderr": math.nan,
+           "ci_low": math.nan, "ci_high": math.nan, "n": n}
+    if n < 2:
+        return out
+    xm, ym = x.mean(), y.mean()
+    sxx = float(np.sum((x - xm) ** 2))
+    if not sxx > 0:
+        return out
+    slope = float(np.sum((x - xm) * (y - ym)) / sxx)
+    intercept = float(ym - slope * xm)
+    out.update(slope=slope, intercept=intercept)
+    if n >= 3:
+        resid = y - (intercept + slope * x)
+        stderr = math.sqrt(float(np.sum(resid ** 2)) / (n - 2) / sxx)
+        half = t_quantile(0.5 + confidence / 2.0, n - 2) * stderr
+        out.update(stderr=stderr, ci_low=slope - half, ci_high=slope + half)
+    return out
+
+
+# ------------------------------------------------------------------ tables
+
+
+def read_cases(results_dir) -> pd.DataFrame:
+    """The cases table of a results folder (parquet preferred, csv otherwise)."""
+    root = Path(results_dir)
+    if (root / "cases.parquet").exists():
+        df = pd.read_parquet(root / "cases.parquet")
+    elif (root / "cases.csv").exists():
+        df = pd.read_csv(root / "cases.csv")
+    else:
+        from .errors import UserError
+
+        raise UserError(f"{root}: no cases.parquet or cases.csv; run `sphconv run` first")
+    if "message" in df.columns:
+        df["message"] = df["message"].astype(object).where(df["message"].notna(), "").astype(str)
+    if "status" in df.columns:
+        df["status"] = df["status"].fillna("ok").astype(str)
+    return df
+
+
+def series_keys(df: pd.DataFrame) -> list[str]:
+    """The series keys present in ``df`` (synthetic tables may leave some out)."""
+    return [k for k in SERIES_KEYS if k in df.columns]
+
+
+def _fmt_key(v) -> str:
+    if isinstance(v, (float, np.floating)):
+        return "nan" if math.isnan(v) else f"{float(v):.12g}"
+    return str(v)
+
+
+def _series_id(keys, values) -> str:
+    return "; ".join(f"{k}={_fmt_key(v)}" for k, v in zip(keys, values))
+
+
+def _gmean(v: np.ndarray) -> float:
+    if v.size == 0 or not np.all(np.isfinite(v)):
+        return math.nan
+    if np.any(v < 0):
+        return math.nan
+    if np.any(v == 0):
+        return 0.0
+    return float(np.exp(np.mean(np.log(v))))
+
+
+def _col(g: pd.DataFrame, name: str, default=math.nan) -> np.ndarray:
+    if name in g.columns:
+        return pd.to_numeric(g[name], errors="coerce").to_numpy(dtype=float)
+    return np.full(len(g), default, dtype=float)
+
+
+def _nanstat(fn, v):
+    v = v[np.isfinite(v)]
+    return float(fn(v)) if v.size else math.nan
+
+
+def aggregate_seeds(cases: pd.DataFrame, column: str = "rmse") -> pd.DataFrame:
+    """One row per (series, dx): the seeds of ``column`` aggregated as described above."""
+    keys = series_keys(cases)
+    if column not in cases.columns:
+        raise KeyError(f"column {column!r} is not in the cases table")
+    rows = []
+    if cases.empty:
+        return pd.DataFrame(columns=[*keys, "series_id", "column", "dx", "value"])
+    for gvals, g in cases.groupby([*keys, "dx"], dropna=False, sort=True):
+        gvals = gvals if isinstance(gvals, tuple) else (gvals,)
+        key_vals = dict(zip(keys, gvals[:-1]))
+        statuses = g["status"].astype(str).tolist() if "status" in g.columns else ["ok"] * len(g)
+        status = min(statuses, key=lambda s: _STATUS_RANK.get(s, 3))
+        values = _col(g, column)
+        msgs = [m for m, s in zip(g.get("message", pd.Series([""] * len(g))).astype(str), statuses)
+                if s in BROKEN_STATUSES and m and m != "nan"]
+        row = {
+            **key_vals,
+            "series_id": _series_id(keys, gvals[:-1]),
+            "column": column,
+            "dx": float(gvals[-1]),
+            "n_particles": _nanstat(np.median, _col(g, "n_particles")),
+            "h": _nanstat(np.mean, _col(g, "h")),
+            "seeds": int(len(g)),
+            "value": _gmean(values),
+            "value_min": _nanstat(np.min, values),
+            "value_max": _nanstat(np.max, values),
+            "roundoff_floor": _nanstat(np.max, _col(g, "roundoff_floor")),
+            "time_s": _nanstat(np.median, _col(g, "time_s")),
+            "time_min_s": _nanstat(np.min, _col(g, "time_min_s")),
+            "time_max_s": _nanstat(np.max, _col(g, "time_max_s")),
+            "status": status,
+            "engine_roundoff": all(s == "roundoff" for s in statuses),
+            "n_singular": int(np.nansum(_col(g, "n_singular", 0.0))),
+            "n_nonfinite": int(np.nansum(_col(g, "n_nonfinite", 0.0))),
+            "message": msgs[0] if msgs else "",
+        }
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def _local_slopes(dx: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Slope between each point and the previous (coarser) one; NaN for the first."""
+    out = np.full(dx.size, math.nan)
+    if dx.size > 1:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            out[1:] = np.log(v[:-1] / v[1:]) / np.log(dx[:-1] / dx[1:])
+    out[~np.isfinite(out)] = math.nan
+    return out
+
+
+def _dx_list(dx) -> str:
+    dx = sorted(dx, reverse=True)
+    shown = ", ".join(f"{d:.4g}" for d in dx[:4])
+    return shown + (", ..." if len(dx) > 4 else "")
+
+
+def _analyse_series(pts: pd.DataFrame) -> tuple[pd.DataFrame, dict]:
+    """Mark the points of one series (sorted coarse to fine) and fit its slope."""
+    pts = pts.sort_values("dx", ascending=False).reset_index(drop=True)
+    dx = pts["dx"].to_numpy(dtype=float)
+    v = pts["value"].to_numpy(dtype=float)
+    floor = pts["roundoff_floor"].to_numpy(dtype=float)
+    status = pts["status"].astype(str).to_numpy()
+    broken = np.isin(status, BROKEN_STATUSES)
+    valid = ~broken & np.isfinite(v) & (v >= 0)
+    mark = np.where(broken, status, np.where(valid, "used", "undefined")).astype(object)
+
+    with np.errstate(invalid="ignore"):
+        near_floor = np.isfinite(floor) & (v <= ROUNDOFF_FACTOR * floor)
+    roundoff = valid & (near_floor | (v == 0) | pts["engine_roundoff"].to_numpy(dtype=bool))
+    if roundoff.any():
+        first = int(np.flatnonzero(roundoff)[0])
+        roundoff[first:] |= valid[first:]
+    mark[roundoff] = "roundoff"
+
+    positive = valid & (v > 0)
+    local = np.full(dx.size, math.nan)
+    idx = np.flatnonzero(positive)
+    local[idx] = _local_slopes(dx[idx], v[idx])
+
+    cand = np.flatnonzero(valid & ~roundoff)
+    reason = ""
+    if broken.any():
+        parts = []
+        for st in BROKEN_STATUSES:
+            where = dx[status == st]
+            if where.size:
+                parts.append(f"{st} at dx={_dx_list(where)}")
+        msgs = [m for m in pts.loc[broken, "message"].astype(str) if m]
+        reason = "; ".join(parts) + (f" ({msgs[0]})" if msgs and "failed" in status else "")
+    elif cand.size == 0 and roundoff.any():
+        reason = "round-off"
+    elif cand.size == 0:
+        reason = "no finite error"
+    elif cand.size < 2:
+        reason = ("too few points outside round-off (1)" if roundoff.any()
+                  else "too few points (1)")
+
+    if not reason:
+        # points next to the round-off regime whose local slope has already bent away
+        # from the others are contaminated by round-off: leave them out as round-off too
+        while roundoff.any() and cand.size > MIN_FIT_POINTS:
+            s = _local_slopes(dx[cand], v[cand])[1:]
+            med = float(np.nanmedian(s[:-1])) if np.isfinite(s[:-1]).any() else math.nan
+            if not (math.isfinite(s[-1]) and math.isfinite(med)):
+                break
+            if abs(s[-1] - med) <= max(PREASYMPTOTIC_ABS_TOL, PREASYMPTOTIC_REL_TOL * abs(med)):
+                break
+            mark[cand[-1]] = "roundoff"
+            cand = cand[:-1]
+        # pre-asymptotic trimming of the coarse end
+        while cand.size > MIN_FIT_POINTS:
+            s = _local_slopes(dx[cand], v[cand])[1:]
+            med = float(np.nanmedian(s[1:])) if np.isfinite(s[1:]).any() else math.nan
+            if not (math.isfinite(s[0]) and math.isfinite(med)):
+                break
+            if abs(s[0] - med) <= max(PREASYMPTOTIC_ABS_TOL, PREASYMPTOTIC_REL_TOL * abs(med)):
+                break
+            mark[cand[0]] = "preasymptotic"
+            cand = cand[1:]
+    else:
+        mark[valid & ~roundoff] = "no_fit"
+
+    fit = fit_loglog(dx[cand], v[cand]) if not reason else fit_loglog([], [])
+    fit_all = fit_loglog(dx[positive], v[positive]) if not broken.any() else fit_loglog([], [])
+    first_row = pts.iloc[0]
+    row = {k: first_row[k] for k in pts.columns if k in SERIES_KEYS}
+    finest_valid = np.flatnonzero(valid)
+    row.update({
+        "series_id": first_row["series_id"],
+        "column": first_row["column"],
+        "slope": fit["slope"], "stderr": fit["stderr"],
+        "ci_low": fit["ci_low"], "ci_high": fit["ci_high"], "intercept": fit["intercept"],
+        "n_points": int(cand.size) if not reason else 0,
+        "dx_min": float(dx[cand].min()) if not reason else math.nan,
+        "dx_max": float(dx[cand].max()) if not reason else math.nan,
+        "slope_all": fit_all["slope"], "stderr_all": fit_all["stderr"],
+        "ci_low_all": fit_all["ci_low"], "ci_high_all": fit_all["ci_high"],
+        "n_all": int(fit_all["n"]),
+        "local_slopes": json.dumps([None if math.isnan(s) else round(float(s), 6)
+                                    for s in local[idx][1:]]),
+        "n_levels": int(dx.size),
+        "n_used": int(np.count_nonzero(mark == "used")),
+        "n_roundoff": int(np.count_nonzero(mark == "roundoff")),
+        "n_preasymptotic": int(np.count_nonzero(mark == "preasymptotic")),
+        "n_broken": int(np.count_nonzero(broken)),
+        "n_undefined": int(np.count_nonzero(mark == "undefined")),
+        "seeds": int(pts["seeds"].max()),
+        "dx_finest": float(dx[finest_valid[-1]]) if finest_valid.size else math.nan,
+        "value_finest": float(v[finest_valid[-1]]) if finest_valid.size else math.nan,
+        "reason": reason,
+    })
+    pts = pts.assign(mark=mark.astype(str), local_slope=local)
+    return pts, row
+
+
+def _pareto(points: pd.DataFrame) -> np.ndarray:
+    """on_front flags (see module docstring) for the points of one scene and function."""
+    t = points["time_s"].to_numpy(dtype=float)
+    v = points["value"].to_numpy(dtype=float)
+    ok = (np.isfinite(t) & np.isfinite(v) & (v >= 0)
+          & ~points["status"].astype(str).isin(BROKEN_STATUSES).to_numpy())
+    on = np.zeros(t.size, dtype=bool)
+    i_ok = np.flatnonzero(ok)
+    if i_ok.size:
+        tt, vv = t[i_ok][:, None], v[i_ok][:, None]
+        dominated = ((tt.T <= tt) & (vv.T <= vv) & ((tt.T < tt) | (vv.T < vv))).any(axis=1)
+        on[i_ok] = ~dominated
+    return on
+
+
+def analyse(cases: pd.DataFrame, columns=None) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Points and slopes (long format, a ``column`` column) for each error column.
+
+    ``columns`` defaults to every column of :data:`ERROR_COLUMNS` present in ``cases``.
+    """
+    if columns is None:
+        columns = [c for c in ERROR_COLUMNS if c in cases.columns]
+    elif isinstance(columns, str):
+        columns = [columns]
+    all_pts, all_rows = [], []
+    for column in columns:
+        agg = aggregate_seeds(cases, column)
+        if agg.empty:
+            continue
+        marked = []
+        for _, g in agg.groupby("series_id", sort=False):
+            pts, row = _analyse_series(g)
+            marked.append(pts)
+            all_rows.append(row)
+        pts = pd.concat(marked, ignore_index=True)
+        pts["on_front"] = False
+        group = [k for k in ("scene", "function") if k in pts.columns]
+        if group:
+            for _, g in pts.groupby(group, dropna=False, sort=False):
+                pts.loc[g.index, "on_front"] = _pareto(g)
+        else:
+            pts["on_front"] = _pareto(pts)
+        all_pts.append(pts)
+    points = pd.concat(all_pts, ignore_index=True) if all_pts else pd.DataFrame()
+    return points, pd.DataFrame(all_rows)
+
+
+def fit_points(cases: pd.DataFrame, column: str = "rmse") -> pd.DataFrame:
+    """Per-point table of one error column, each point marked (see module docstring)."""
+    return analyse(cases, [column])[0]
+
+
+def slopes(cases: pd.DataFrame, column: str = "rmse") -> pd.DataFrame:
+    """Observed order of accuracy of every series for one error column."""
+    return analyse(cases, [column])[1]
+
+
+def work_precision(cases: pd.DataFrame, column: str = "rmse") -> pd.DataFrame:
+    """Seed-aggregated points with ``on_front``: the Pareto front of (time_s, error)."""
+    return fit_points(cases, column)
+
+
+# ------------------------------------------------------------------ cheapest
+
+
+def _fmt_time(t: float) -> str:
+    if not math.isfinite(t):
+        return "-"
+    for unit, scale in (("s", 1.0), ("ms", 1e-3), ("us", 1e-6)):
+        if t >= scale:
+            return f"{t / scale:.3g} {unit}"
+    return f"{t * 1e9:.3g} ns"
+
+
+def cheapest_table(cases: pd.DataFrame, targets=(1e-2, 1e-4, 1e-6, 1e-8),
+                   column: str = "rmse") -> str:
+    """Markdown: for each scene (and function) and error target, the fastest point reaching it.
+
+    A point reaches a target when its seed-aggregated ``column`` is at most the target;
+    among those the smallest ``time_s`` wins (ties: the smaller error).  Singular,
+    non-finite and failed points never count.  A target nobody reaches says so, with
+    the smallest error the scene did reach.
+    """
+    pts = work_precision(cases, column)
+    if pts.empty:
+        return f"_No cases with a {column} column._\n"
+    keys = [k for k in series_keys(pts) if k not in ("scene", "method", "eta", "function")]
+    ok = pts[~pts["status"].isin(BROKEN_STATUSES) & np.isfinite(pts["value"])
+             & np.isfinite(pts["time_s"])]
+    lines = [f"| scene | function | target {column} | method | eta | variant | dx | N | "
+             f"{column} | time |", "|---|---|---|---|---|---|---|---|---|---|"]
+    group = [k for k in ("scene", "function") if k in pts.columns]
+    for gvals, g in pts.groupby(group, dropna=False, sort=True):
+        gvals = gvals if isinstance(gvals, tuple) else (gvals,)
+        scene = gvals[0] if "scene" in group else ""
+        func = gvals[group.index("function")] if "function" in group else ""
+        gok = ok.loc[ok.index.intersection(g.index)]
+        varying = [k for k in keys if g[k].nunique(dropna=False) > 1]
+        for target in targets:
+            hit = gok[gok["value"] <= target]
+            if hit.empty:
+                best = gok["value"].min() if not gok.empty else math.nan
+                lines.append(f"| {scene} | {func} | {target:.0e} | not reached "
+                             f"(best {best:.3g}) | | | | | | |")
+                continue
+            r = hit.sort_values(["time_s", "value"]).iloc[0]
+            variant = ", ".join(f"{k}={_fmt_key(r[k])}" for k in varying)
+            eta = _fmt_key(r["eta"]) if "eta" in r else ""
+            n = f"{int(r['n_particles'])}" if math.isfinite(r["n_particles"]) else "-"
+            lines.append(f"| {scene} | {func} | {target:.0e} | {r.get('method', '')} | {eta} | "
+                         f"{variant} | {r['dx']:.4g} | {n} | {r['value']:.3g} | "
+                         f"{_fmt_time(float(r['time_s']))} |")
+    return "\n".join(lines) + "\n"
+
+
+# ------------------------------------------------------------------ writing
+
+
+def _write_table(df: pd.DataFrame, root: Path, stem: str) -> list[Path]:
+    out = []
+    for suffix, write in ((".parquet", lambda p: df.to_parquet(p, index=False)),
+                          (".csv", lambda p: df.to_csv(p, index=False))):
+        path = root / f"{stem}{suffix}"
+        tmp = path.with_name(path.name + ".tmp")
+        write(tmp)
+        tmp.replace(path)
+        out.append(path)
+    return out
+
+
+def write_slopes(results_dir, columns=None) -> list[Path]:
+    """Write slopes.{parquet,csv} and points.{parquet,csv} beside the cases table.
+
+    Both are long tables with a ``column`` column: one slope row per series and error
+    column, one point row per series, dx and error column (marks and Pareto flags
+    included).  Returns the paths written.
+    """
+    root = Path(results_dir)
+    points, slope_rows = analyse(read_cases(root), columns)
+    return _write_table(slope_rows, root, "slopes") + _write_table(points, root, "points")
+
+
+def write_analysis(results_dir, targets=(1e-2, 1e-4, 1e-6, 1e-8)) -> list[Path]:
+    """:func:`write_slopes` plus cheapest.md (the :func:`cheapest_table` of rmse)."""
+    root = Path(results_dir)
+    paths = write_slopes(root)
+    md = root / "cheapest.md"
+    md.write_text(cheapest_table(read_cases(root), targets))
+    return paths + [md]
