@@ -191,9 +191,12 @@ def evaluate_case(case: Case, prepared, f, exact, timing: Timing, threads: int):
     interior = (x - case.a >= radius) & (case.b - x >= radius)
     cond = res.cond[~np.isnan(res.cond)]
     cond_max = float(np.max(cond)) if cond.size else math.nan
-    cond_med = float(np.median(cond[np.isfinite(cond)])) if np.isfinite(cond).any() else 1.0
+    # Round-off: each particle's sums carry about eps * max|f| * sum|b_j| / h, with
+    # sum|b_j| ~ 2 norm w(0) for any kernel, amplified by its condition number.
+    fin = cond[np.isfinite(cond)]
+    amp = float(np.sqrt(np.mean(fin * fin))) if fin.size else 1.0
     _, norm = kern.scaled(case.kappa)
-    floor = _EPS * float(np.max(np.abs(f))) * 2.0 * norm * float(kern.w(0.0)) / case.h * max(1.0, cond_med)
+    floor = _EPS * float(np.max(np.abs(f))) * 2.0 * norm * float(kern.w(0.0)) / case.h * max(1.0, amp)
     n_sing = res.n_singular
     n_nonfinite = int(np.count_nonzero(~finite))
     rmse_finite = _rms(err[finite])
@@ -252,10 +255,6 @@ class RunSummary:
     out_dir: str = ""
 
 
-class _Terminated(KeyboardInterrupt):
-    pass
-
-
 def _matches(case: Case, conditions) -> bool:
     ident = asdict(case)
     for key, value in conditions:
@@ -308,12 +307,76 @@ def check_memory(unique, allow_large=False):
             f"{avail / 2**30:.1f} GiB available; use a coarser dx or pass --allow-large")
 
 
+def group_cases(cases):
+    """Cases grouped so each group shares its particles: the unit of work of a run."""
+    groups: dict = {}
+    for c in cases:
+        groups.setdefault(c.particles_key, []).append(c)
+    return list(groups.values())
+
+
+def compute_group(cases, timings, threads, want_particles=()):
+    """Compute one group of cases sharing particles; yield ``(case, row, payload)``.
+
+    Particles are built once, neighbour windows once per (kernel, kappa, eta), each
+    field once.  An exception fails only the cases it touches (status "failed").
+    ``payload`` holds the per-particle arrays for the cases in ``want_particles``.
+    Everything here is plain data in and out, so an executor may run it elsewhere.
+    """
+    first = cases[0]
+    try:
+        x, vol = make_particles(first.layout, first.a, first.b, first.dx, seed=first.seed,
+                                volumes=first.volumes, **first.layout_params)
+    except Exception as exc:  # a failed set-up fails its cases, the run goes on
+        for c in cases:
+            yield c, _failed_row(c, exc, threads), None
+        return
+    by_window: dict = {}
+    for c in cases:
+        by_window.setdefault(c.windows_key, []).append(c)
+    fields: dict = {}
+    for group in by_window.values():
+        c0 = group[0]
+        try:
+            prep, prep_exc = prepare(x, vol, c0.h, c0.kernel, c0.kappa), None
+        except Exception as exc:
+            prep, prep_exc = None, exc
+        for c in group:
+            payload = None
+            try:
+                if prep_exc is not None:
+                    raise prep_exc
+                fkey = (c.function_name, c.function_params)
+                if fkey not in fields:
+                    fields[fkey] = c.field()(x)
+                f, exact = fields[fkey]
+                row, res = evaluate_case(c, prep, f, exact, timings[c], threads)
+                if c in want_particles:
+                    payload = (x, vol, f, exact, res)
+            except (KeyboardInterrupt, MemoryError):
+                raise
+            except Exception as exc:
+                row = _failed_row(c, exc, threads)
+            yield c, row, payload
+
+
+def _execute(executor, groups, timings, threads, want_particles):
+    if executor is None:
+        for g in groups:
+            yield from compute_group(g, timings, threads, want_particles)
+    else:
+        yield from executor.map_groups(groups, timings, want_particles)
+
+
 def run_study(study: Study, store, *, force=False, dry_run=False, particles=None,
-              allow_large=False, echo=print, progress=None) -> RunSummary:
+              allow_large=False, echo=print, progress=None, executor=None) -> RunSummary:
     """Run every case of ``study`` not in ``store``'s cache, then write the tables.
 
     ``progress(n_done, n_total, label)`` is called after each case.  SIGINT and
-    SIGTERM stop the run after writing the tables of what finished.
+    SIGTERM stop the run after writing the tables of what finished.  ``executor``
+    (None: in this process) runs the groups elsewhere: an object whose
+    ``map_groups(groups, timings, want_particles)`` yields ``(case, row, payload)``
+    as ``compute_group`` does, in any order; a row may carry its own ``host``.
     """
     import numba
 
@@ -346,63 +409,39 @@ def run_study(study: Study, store, *, force=False, dry_run=False, particles=None
     started = _now()
     results = {k: v for k, v in cached.items()}
 
-    def on_term(signum, frame):
-        raise _Terminated()
+    stop = {"requested": False}
 
-    old = signal.signal(signal.SIGTERM, on_term) if _main_thread() else None
+    def on_signal(signum, frame):
+        # Finish the current case and stop cleanly; a second signal stops at once.
+        if stop["requested"]:
+            raise KeyboardInterrupt
+        stop["requested"] = True
+        echo(f"signal {signum}: stopping after the current case (send it again to stop now)")
+
+    handlers = {}
+    if _main_thread():
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            handlers[sig] = signal.signal(sig, on_signal)
     done = 0
     try:
-        by_particles: dict = {}
-        for c in todo:
-            by_particles.setdefault(c.particles_key, {}).setdefault(c.windows_key, []).append(c)
-        for pkey, groups in by_particles.items():
-            first = next(iter(groups.values()))[0]
-            try:
-                x, vol = make_particles(first.layout, first.a, first.b, first.dx, seed=first.seed,
-                                        volumes=first.volumes, **first.layout_params)
-            except Exception as exc:  # a failed set-up fails its cases, the run goes on
-                for cases in groups.values():
-                    for c in cases:
-                        done += 1
-                        _store_row(store, results, c, version, _failed_row(c, exc, threads), host)
-                        summary.n_failed += 1
-                        summary.n_run += 1
-                continue
-            for wkey, cases in groups.items():
-                c0 = cases[0]
-                try:
-                    prep = prepare(x, vol, c0.h, c0.kernel, c0.kappa)
-                    prep_exc = None
-                except Exception as exc:
-                    prep, prep_exc = None, exc
-                fields: dict = {}
-                for c in cases:
-                    try:
-                        if prep_exc is not None:
-                            raise prep_exc
-                        if c.function_params + c.function_name not in fields:
-                            fields[c.function_params + c.function_name] = c.field()(x)
-                        f, exact = fields[c.function_params + c.function_name]
-                        row, res = evaluate_case(c, prep, f, exact, unique[c], threads)
-                        if c in want_particles:
-                            store.write_particles(c.key(version), x, vol, f, exact, res)
-                    except (KeyboardInterrupt, MemoryError):
-                        raise
-                    except Exception as exc:
-                        row = _failed_row(c, exc, threads)
-                        summary.n_failed += 1
-                    _store_row(store, results, c, version, row, host)
-                    summary.n_run += 1
-                    done += 1
-                    if progress:
-                        progress(done, len(todo), f"{c.method} eta={c.eta:g} dx={c.dx:.3g}")
+        for case, row, payload in _execute(executor, group_cases(todo), unique, threads,
+                                           want_particles):
+            if payload is not None:
+                store.write_particles(case.key(version), *payload)
+            _store_row(store, results, case, version, row, row.pop("host", host))
+            summary.n_run += 1
+            done += 1
+            if progress:
+                progress(done, len(todo), f"{case.method} eta={case.eta:g} dx={case.dx:.3g}")
+            if stop["requested"]:
+                raise KeyboardInterrupt
     except KeyboardInterrupt:
         summary.interrupted = True
         echo(f"interrupted: {done} of {len(todo)} cases finished and kept; "
              "run the same command again to resume")
     finally:
-        if old is not None:
-            signal.signal(signal.SIGTERM, old)
+        for sig, old in handlers.items():
+            signal.signal(sig, old)
         table = []
         for scene, case in rows:
             key = case.key(version)

@@ -107,7 +107,7 @@ def test_usage_errors_exit_2(args, msg, tmp_path):
 
 def test_config_error_exit_2_names_key(tmp_path):
     bad = tmp_path / "bad.toml"
-    bad.write_text(Path(SMOKE).read_text().replace('"rk1", "rk2"]', '"rk1", "rk3x"]'))
+    bad.write_text(Path(SMOKE).read_text().replace('methods = ["rk1", "rk2"]', 'methods = ["rk1", "rk3x"]'))
     res = CliRunner().invoke(main, ["run", str(bad), "--out", str(tmp_path / "o")])
     assert res.exit_code == 2
     assert "scenes[1].methods[1]" in res.output and "Traceback" not in res.output
