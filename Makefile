@@ -5,7 +5,7 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-stamp
 
-.PHONY: install test paper bench clean
+.PHONY: install test paper stress bench clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -20,10 +20,17 @@ test: $(STAMP)
 paper: $(STAMP)
 	$(BIN)/sphconv run configs/paper.toml
 	$(BIN)/sphconv plot results/paper --format png --format pdf
-	$(BIN)/sphconv check results/paper
+	$(BIN)/sphconv check results/paper --report results/paper/report.md
+	$(BIN)/python -m sphconv.readme
+
+stress: $(STAMP)
+	$(BIN)/sphconv run configs/stress.toml
+	$(BIN)/sphconv matrix results/stress
+	$(BIN)/python -m sphconv.readme
 
 bench: $(STAMP)
 	$(BIN)/python -m benchmarks.run
+	$(BIN)/python -m sphconv.readme
 
 clean:
 	rm -rf $(VENV) results/smoke results/paper-quick .pytest_cache

@@ -230,13 +230,18 @@ def matrix(results_dir):
     Example:
       sphconv run configs/stress.toml && sphconv matrix results/stress
     """
-    from .stability import stability_matrix
+    from .stability import offset_table, stability_matrix
     from .store import read_cases
 
     root = Path(results_dir) if results_dir else _default_results()
-    text = stability_matrix(read_cases(root))
+    cases = read_cases(root)
+    text = stability_matrix(cases)
     (root / "stability.md").write_text(text)
     click.echo(text)
+    offsets = offset_table(cases)
+    if offsets:
+        (root / "offset_digits.md").write_text(offsets)
+        click.echo(offsets)
 
 
 if __name__ == "__main__":  # pragma: no cover

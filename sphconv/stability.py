@@ -35,3 +35,34 @@ def stability_matrix(cases) -> str:
         lines.append(f"| {scene} | " + " | ".join(cells) + " |")
     legend = "\n".join(f"- **{k}**: {v}" for k, v in LEGEND.items())
     return "\n".join(lines) + "\n\n" + legend + "\n"
+
+
+def offset_table(cases, scene: str = "offset") -> str | None:
+    """Markdown: RMSE at the scene's finest dx for f = (x-1)^2 + C, per method and C,
+    with the decimal digits lost against C = 0 (log10 of the error ratio)."""
+    import json
+    import math
+
+    sub = cases[cases["scene"] == scene]
+    if sub.empty:
+        return None
+    sub = sub[sub["dx"] == sub["dx"].min()]
+    methods = list(dict.fromkeys(sub["method"]))
+    offsets = sorted({json.loads(p).get("offset", 0.0) for p in sub["function_params"]})
+    lines = [f"RMSE at dx = {sub['dx'].min():.4g} (digits lost against C = 0 in brackets)", "",
+             "| C | " + " | ".join(methods) + " |", "| --- | " + " | ".join("---" for _ in methods) + " |"]
+    base = {}
+    for c in offsets:
+        cells = []
+        for m in methods:
+            rows = sub[(sub["method"] == m) &
+                       (sub["function_params"].map(lambda p: json.loads(p).get("offset", 0.0)) == c)]
+            err = float(rows["rmse"].max()) if len(rows) else math.nan
+            if c == 0.0:
+                base[m] = err
+                cells.append(f"{err:.2e}")
+            else:
+                lost = math.log10(err / base[m]) if base.get(m) and err > 0 else math.nan
+                cells.append(f"{err:.2e} ({max(lost, 0.0):.1f})")
+        lines.append(f"| {c:g} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"

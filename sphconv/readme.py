@@ -1,0 +1,53 @@
+"""Keep the README's generated blocks equal to the files in results/ that they show.
+
+A block is the text between ``<!-- BEGIN name -->`` and ``<!-- END name -->``;
+``BLOCKS`` maps each name to the generated file it shows.  ``python -m sphconv.readme``
+rewrites the blocks whose files exist (``make paper``, ``make stress`` and
+``make bench`` call it); tests/test_readme.py checks that they agree.
+"""
+from __future__ import annotations
+
+import re
+import sys
+from pathlib import Path
+
+BLOCKS = {
+    "paper-report": "results/paper/report.md",
+    "paper-cheapest": "results/paper/cheapest.md",
+    "stability": "results/stress/stability.md",
+    "offset-digits": "results/stress/offset_digits.md",
+    "bench-targets": "results/bench/targets.md",
+}
+
+
+def _pattern(name):
+    return re.compile(rf"(<!-- BEGIN {re.escape(name)} -->\n)(.*?)(<!-- END {re.escape(name)} -->)",
+                      re.S)
+
+
+def block(text: str, name: str) -> str | None:
+    m = _pattern(name).search(text)
+    return None if m is None else m.group(2)
+
+
+def splice(text: str, root: Path) -> str:
+    for name, rel in BLOCKS.items():
+        path = root / rel
+        if path.exists() and _pattern(name).search(text):
+            body = path.read_text().rstrip("\n") + "\n"
+            text = _pattern(name).sub(lambda m: m.group(1) + body + m.group(3), text)
+    return text
+
+
+def main(argv=None):
+    root = Path(argv[0] if argv else ".")
+    readme = root / "README.md"
+    old = readme.read_text()
+    new = splice(old, root)
+    if new != old:
+        readme.write_text(new)
+        print(f"updated the generated blocks of {readme}")
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
