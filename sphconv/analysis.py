@@ -7,8 +7,9 @@ claims.py consume the tables written by :func:`write_slopes`.
 Series and points
 -----------------
 A *series* is the set of rows that agree on every key in :data:`SERIES_KEYS`
-(scene, function, method, kernel, kappa, eta, layout, jitter, ratio, volumes, a, b,
-cond_limit): everything but the resolution (dx, n_particles, h), the seed, timings
+(scene, function, method, kernel, kappa, eta, layout, jitter, ratio, base, gap,
+volumes, a, b, cond_limit, and the singular policy ``singular``; keys a table lacks
+are skipped): everything but the resolution (dx, n_particles, h), the seed, timings
 and errors.  Within a series the rows of one dx (one per seed) form a *point*:
 its ``value`` is the geometric mean of the error column over the seeds, with the
 spread kept as ``value_min``/``value_max``; its ``time_s`` is the median of the
@@ -89,7 +90,7 @@ __all__ = [
 ]
 
 SERIES_KEYS = ("scene", "function", "method", "kernel", "kappa", "eta", "layout", "jitter",
-               "ratio", "volumes", "a", "b", "cond_limit")
+               "ratio", "base", "gap", "volumes", "a", "b", "cond_limit", "singular")
 ERROR_COLUMNS = ("rmse", "rmse_finite", "rmse_interior", "max_error", "l1")
 BROKEN_STATUSES = ("singular", "nonfinite", "failed")
 #: A point whose error is within this factor of its round-off floor is in the round-off
@@ -104,8 +105,11 @@ PREASYMPTOTIC_REL_TOL = 0.10
 CONFIDENCE = 0.95
 
 # worst first; a point takes the worst status among its seeds ("ok" beats "roundoff",
-# so one seed above the floor keeps the point out of the round-off regime)
-_STATUS_RANK = {"failed": 0, "nonfinite": 1, "singular": 2, "ok": 3, "roundoff": 4}
+# so one seed above the floor keeps the point out of the round-off regime).  "fallback"
+# (flagged particles given a lower-order gradient by the chosen policy, and counted) is
+# finite and fitted like "ok": the slope then describes the method with its fallback.
+_STATUS_RANK = {"failed": 0, "nonfinite": 1, "singular": 2, "fallback": 3, "ok": 4,
+                "roundoff": 5}
 _POINT_KEYS = ("dx",)
 
 
@@ -249,66 +253,74 @@ def _series_id(keys, values) -> str:
     return "; ".join(f"{k}={_fmt_key(v)}" for k, v in zip(keys, values))
 
 
-def _gmean(v: np.ndarray) -> float:
-    if v.size == 0 or not np.all(np.isfinite(v)):
-        return math.nan
-    if np.any(v < 0):
-        return math.nan
-    if np.any(v == 0):
-        return 0.0
-    return float(np.exp(np.mean(np.log(v))))
-
-
-def _col(g: pd.DataFrame, name: str, default=math.nan) -> np.ndarray:
-    if name in g.columns:
-        return pd.to_numeric(g[name], errors="coerce").to_numpy(dtype=float)
-    return np.full(len(g), default, dtype=float)
-
-
-def _nanstat(fn, v):
-    v = v[np.isfinite(v)]
-    return float(fn(v)) if v.size else math.nan
+def _num(df: pd.DataFrame, name: str, default=math.nan) -> np.ndarray:
+    if name in df.columns:
+        return pd.to_numeric(df[name], errors="coerce").to_numpy(dtype=float)
+    return np.full(len(df), default, dtype=float)
 
 
 def aggregate_seeds(cases: pd.DataFrame, column: str = "rmse") -> pd.DataFrame:
-    """One row per (series, dx): the seeds of ``column`` aggregated as described above."""
+    """One row per (series, dx): the seeds of ``column`` aggregated as described above.
+
+    Rows come sorted by series, and within a series from the coarsest dx to the finest.
+    """
     keys = series_keys(cases)
     if column not in cases.columns:
         raise KeyError(f"column {column!r} is not in the cases table")
-    rows = []
     if cases.empty:
         return pd.DataFrame(columns=[*keys, "series_id", "column", "dx", "value"])
-    for gvals, g in cases.groupby([*keys, "dx"], dropna=False, sort=True):
-        gvals = gvals if isinstance(gvals, tuple) else (gvals,)
-        key_vals = dict(zip(keys, gvals[:-1]))
-        statuses = g["status"].astype(str).tolist() if "status" in g.columns else ["ok"] * len(g)
-        status = min(statuses, key=lambda s: _STATUS_RANK.get(s, 3))
-        values = _col(g, column)
-        msgs = [m for m, s in zip(g.get("message", pd.Series([""] * len(g))).astype(str), statuses)
-                if s in BROKEN_STATUSES and m and m != "nan"]
-        row = {
-            **key_vals,
-            "series_id": _series_id(keys, gvals[:-1]),
-            "column": column,
-            "dx": float(gvals[-1]),
-            "n_particles": _nanstat(np.median, _col(g, "n_particles")),
-            "h": _nanstat(np.mean, _col(g, "h")),
-            "seeds": int(len(g)),
-            "value": _gmean(values),
-            "value_min": _nanstat(np.min, values),
-            "value_max": _nanstat(np.max, values),
-            "roundoff_floor": _nanstat(np.max, _col(g, "roundoff_floor")),
-            "time_s": _nanstat(np.median, _col(g, "time_s")),
-            "time_min_s": _nanstat(np.min, _col(g, "time_min_s")),
-            "time_max_s": _nanstat(np.max, _col(g, "time_max_s")),
-            "status": status,
-            "engine_roundoff": all(s == "roundoff" for s in statuses),
-            "n_singular": int(np.nansum(_col(g, "n_singular", 0.0))),
-            "n_nonfinite": int(np.nansum(_col(g, "n_nonfinite", 0.0))),
-            "message": msgs[0] if msgs else "",
-        }
-        rows.append(row)
-    return pd.DataFrame(rows)
+    v = _num(cases, column)
+    status = (cases["status"].astype(str) if "status" in cases.columns
+              else pd.Series("ok", index=cases.index))
+    rank = status.map(_STATUS_RANK).fillna(_STATUS_RANK["ok"]).astype(int)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        work = pd.DataFrame({
+            **{k: cases[k].to_numpy() for k in keys},
+            "dx": _num(cases, "dx"),
+            "_bad": ~np.isfinite(v) | (v < 0), "_zero": v == 0,
+            "_log": np.log(np.where(v > 0, v, 1.0)),
+            "_v": np.where(np.isfinite(v), v, np.nan),
+            "_rank": rank.to_numpy(), "_roundoff": (status == "roundoff").to_numpy(),
+            "n_particles": _num(cases, "n_particles"), "h": _num(cases, "h"),
+            "roundoff_floor": _num(cases, "roundoff_floor"), "time_s": _num(cases, "time_s"),
+            "time_min_s": _num(cases, "time_min_s"), "time_max_s": _num(cases, "time_max_s"),
+            "n_singular": _num(cases, "n_singular", 0.0),
+            "n_nonfinite": _num(cases, "n_nonfinite", 0.0),
+            "n_fixed": _num(cases, "n_fixed", 0.0),
+        })
+    g = work.groupby([*keys, "dx"], dropna=False, sort=True)
+    agg = g.agg(
+        _bad=("_bad", "any"), _zero=("_zero", "any"), _log=("_log", "mean"),
+        value_min=("_v", "min"), value_max=("_v", "max"), seeds=("_v", "size"),
+        _rank=("_rank", "min"), engine_roundoff=("_roundoff", "all"),
+        n_particles=("n_particles", "median"), h=("h", "mean"),
+        roundoff_floor=("roundoff_floor", "max"), time_s=("time_s", "median"),
+        time_min_s=("time_min_s", "min"), time_max_s=("time_max_s", "max"),
+        n_singular=("n_singular", "sum"), n_nonfinite=("n_nonfinite", "sum"),
+        n_fixed=("n_fixed", "sum"),
+    ).reset_index()
+    value = np.exp(agg["_log"].to_numpy())
+    value[agg["_zero"].to_numpy()] = 0.0
+    value[agg["_bad"].to_numpy()] = math.nan
+    names = {r: s for s, r in _STATUS_RANK.items()}
+    agg.insert(len(keys), "series_id", [_series_id(keys, t) for t in
+                                        agg[keys].itertuples(index=False, name=None)])
+    agg.insert(len(keys) + 1, "column", column)
+    agg["value"] = value
+    agg["status"] = agg["_rank"].map(names)
+    for c in ("n_singular", "n_nonfinite", "n_fixed", "seeds"):
+        agg[c] = agg[c].astype(int)
+    agg["message"] = ""
+    broken = rank <= _STATUS_RANK["singular"]
+    if broken.any() and "message" in cases.columns:
+        gid = g.ngroup().to_numpy()
+        for i, m in zip(gid[broken.to_numpy()], cases.loc[broken, "message"].astype(str)):
+            if m and m != "nan" and not agg.at[i, "message"]:
+                agg.at[i, "message"] = m
+    agg = agg.drop(columns=["_bad", "_zero", "_log", "_rank"])
+    # series contiguous, coarse to fine within each
+    order = np.lexsort((-agg["dx"].to_numpy(), pd.factorize(agg["series_id"])[0]))
+    return agg.iloc[order].reset_index(drop=True)
 
 
 def _local_slopes(dx: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -327,20 +339,19 @@ def _dx_list(dx) -> str:
     return shown + (", ..." if len(dx) > 4 else "")
 
 
-def _analyse_series(pts: pd.DataFrame) -> tuple[pd.DataFrame, dict]:
-    """Mark the points of one series (sorted coarse to fine) and fit its slope."""
-    pts = pts.sort_values("dx", ascending=False).reset_index(drop=True)
-    dx = pts["dx"].to_numpy(dtype=float)
-    v = pts["value"].to_numpy(dtype=float)
-    floor = pts["roundoff_floor"].to_numpy(dtype=float)
-    status = pts["status"].astype(str).to_numpy()
+def _analyse_series(dx, v, floor, status, engine_roundoff, messages, seeds):
+    """Mark the points of one series (arrays sorted coarse to fine) and fit its slope.
+
+    Returns ``(mark, local_slope, fields)``: two arrays over the points and the
+    slope-table fields of the series.
+    """
     broken = np.isin(status, BROKEN_STATUSES)
     valid = ~broken & np.isfinite(v) & (v >= 0)
     mark = np.where(broken, status, np.where(valid, "used", "undefined")).astype(object)
 
     with np.errstate(invalid="ignore"):
         near_floor = np.isfinite(floor) & (v <= ROUNDOFF_FACTOR * floor)
-    roundoff = valid & (near_floor | (v == 0) | pts["engine_roundoff"].to_numpy(dtype=bool))
+    roundoff = valid & (near_floor | (v == 0) | engine_roundoff)
     if roundoff.any():
         first = int(np.flatnonzero(roundoff)[0])
         roundoff[first:] |= valid[first:]
@@ -359,7 +370,7 @@ def _analyse_series(pts: pd.DataFrame) -> tuple[pd.DataFrame, dict]:
             where = dx[status == st]
             if where.size:
                 parts.append(f"{st} at dx={_dx_list(where)}")
-        msgs = [m for m in pts.loc[broken, "message"].astype(str) if m]
+        msgs = [m for m in messages[broken] if m]
         reason = "; ".join(parts) + (f" ({msgs[0]})" if msgs and "failed" in status else "")
     elif cand.size == 0 and roundoff.any():
         reason = "round-off"
@@ -396,12 +407,8 @@ def _analyse_series(pts: pd.DataFrame) -> tuple[pd.DataFrame, dict]:
 
     fit = fit_loglog(dx[cand], v[cand]) if not reason else fit_loglog([], [])
     fit_all = fit_loglog(dx[positive], v[positive]) if not broken.any() else fit_loglog([], [])
-    first_row = pts.iloc[0]
-    row = {k: first_row[k] for k in pts.columns if k in SERIES_KEYS}
     finest_valid = np.flatnonzero(valid)
-    row.update({
-        "series_id": first_row["series_id"],
-        "column": first_row["column"],
+    fields = {
         "slope": fit["slope"], "stderr": fit["stderr"],
         "ci_low": fit["ci_low"], "ci_high": fit["ci_high"], "intercept": fit["intercept"],
         "n_points": int(cand.size) if not reason else 0,
@@ -418,13 +425,12 @@ def _analyse_series(pts: pd.DataFrame) -> tuple[pd.DataFrame, dict]:
         "n_preasymptotic": int(np.count_nonzero(mark == "preasymptotic")),
         "n_broken": int(np.count_nonzero(broken)),
         "n_undefined": int(np.count_nonzero(mark == "undefined")),
-        "seeds": int(pts["seeds"].max()),
+        "seeds": int(seeds.max()),
         "dx_finest": float(dx[finest_valid[-1]]) if finest_valid.size else math.nan,
         "value_finest": float(v[finest_valid[-1]]) if finest_valid.size else math.nan,
         "reason": reason,
-    })
-    pts = pts.assign(mark=mark.astype(str), local_slope=local)
-    return pts, row
+    }
+    return mark.astype(str), local, fields
 
 
 def _pareto(points: pd.DataFrame) -> np.ndarray:
@@ -453,15 +459,28 @@ def analyse(cases: pd.DataFrame, columns=None) -> tuple[pd.DataFrame, pd.DataFra
         columns = [columns]
     all_pts, all_rows = [], []
     for column in columns:
-        agg = aggregate_seeds(cases, column)
-        if agg.empty:
+        pts = aggregate_seeds(cases, column)
+        if pts.empty:
             continue
-        marked = []
-        for _, g in agg.groupby("series_id", sort=False):
-            pts, row = _analyse_series(g)
-            marked.append(pts)
-            all_rows.append(row)
-        pts = pd.concat(marked, ignore_index=True)
+        keys = series_keys(pts)
+        sid = pts["series_id"].to_numpy()
+        starts = np.flatnonzero(np.r_[True, sid[1:] != sid[:-1]])
+        stops = np.r_[starts[1:], sid.size]
+        arrays = (pts["dx"].to_numpy(dtype=float), pts["value"].to_numpy(dtype=float),
+                  pts["roundoff_floor"].to_numpy(dtype=float),
+                  pts["status"].astype(str).to_numpy(),
+                  pts["engine_roundoff"].to_numpy(dtype=bool),
+                  pts["message"].astype(str).to_numpy(), pts["seeds"].to_numpy())
+        mark = np.empty(sid.size, dtype=object)
+        local = np.full(sid.size, math.nan)
+        key_rows = pts[keys].iloc[starts].to_dict("records")
+        for i0, i1, krow in zip(starts, stops, key_rows):
+            m, loc, fields = _analyse_series(*(a[i0:i1] for a in arrays))
+            mark[i0:i1] = m
+            local[i0:i1] = loc
+            all_rows.append({**krow, "series_id": sid[i0], "column": column, **fields})
+        pts["mark"] = mark.astype(str)
+        pts["local_slope"] = local
         pts["on_front"] = False
         group = [k for k in ("scene", "function") if k in pts.columns]
         if group:
