@@ -1,0 +1,226 @@
+"""The public API (sphconv.gradient / prepare): validation, results, thread invariance."""
+from __future__ import annotations
+
+import doctest
+import math
+
+import numba
+import numpy as np
+import pytest
+
+import reference as ref
+import sphconv
+import sphconv.api
+
+METHODS = sphconv.METHODS
+
+
+@pytest.fixture
+def case():
+    x, vol = sphconv.make_particles("nodes", 0.0, 2.0, 0.1)
+    return x, vol, (x - 1.0) ** 2, 0.2
+
+
+# ------------------------------------------------------------------ validation
+
+
+def _bad(case, match, **changes):
+    x, vol, f, h = case
+    kwargs = dict(method="rk2", x=x, volume=vol, f=f, h=h)
+    kwargs.update(changes)
+    with pytest.raises(ValueError, match=match):
+        sphconv.gradient(**kwargs)
+
+
+def test_unknown_method_suggests_close_name(case):
+    _bad(case, r"unknown method 'rk22'.*did you mean 'rk2'", method="rk22")
+    _bad(case, r"unknown method 'kcg'.*did you mean 'kgc'", method="kcg")
+    _bad(case, r"unknown method.*allowed: .*rk2", method="no_such_method")
+
+
+def test_unknown_kernel_suggests_close_name(case):
+    _bad(case, r"unknown kernel 'cubic'.*did you mean 'cubic_spline'", kernel="cubic")
+    _bad(case, r"unknown kernel 'wendland_c3'.*did you mean 'wendland_c", kernel="wendland_c3")
+
+
+@pytest.mark.parametrize("name", ["volume", "f"])
+def test_length_mismatch(case, name):
+    x, vol, f, h = case
+    arr = {"volume": vol, "f": f}[name][:-1]
+    _bad(case, rf"{name} has {x.size - 1} values but x has {x.size}", **{name: arr})
+
+
+@pytest.mark.parametrize("name", ["x", "volume", "f"])
+@pytest.mark.parametrize("value", [math.nan, math.inf, -math.inf])
+def test_non_finite_values(case, name, value):
+    x, vol, f, h = case
+    arr = {"x": x, "volume": vol, "f": f}[name].copy()
+    arr[3] = value
+    _bad(case, rf"{name} must be finite; {name}\[3\]", **{name: arr})
+
+
+def test_unsorted_x(case):
+    x, vol, f, h = case
+    xs = x.copy()
+    xs[4], xs[5] = xs[5], xs[4]
+    _bad(case, r"x must be strictly increasing; x\[4\]", x=xs)
+
+
+def test_duplicate_x(case):
+    x, vol, f, h = case
+    xd = x.copy()
+    xd[6] = xd[5]
+    _bad(case, r"strictly increasing.*coincident", x=xd)
+
+
+@pytest.mark.parametrize("h", [0.0, -0.1, math.nan, math.inf, "0.2", None])
+def test_bad_h(case, h):
+    _bad(case, r"h must be a positive finite number", h=h)
+
+
+@pytest.mark.parametrize("kappa", [0.0, -2.0, math.nan, math.inf])
+def test_bad_kappa(case, kappa):
+    _bad(case, r"kappa must be a positive finite number", kappa=kappa)
+
+
+@pytest.mark.parametrize("cond_limit", [0.0, -1.0, math.nan, "1e12", None])
+def test_bad_cond_limit(case, cond_limit):
+    _bad(case, r"cond_limit must be a positive number", cond_limit=cond_limit)
+
+
+@pytest.mark.parametrize("name", ["x", "volume", "f"])
+def test_non_1d_arrays(case, name):
+    x, vol, f, h = case
+    arr = {"x": x, "volume": vol, "f": f}[name]
+    _bad(case, rf"{name} must be a 1D array; got shape \(1, {x.size}\)", **{name: arr[None, :]})
+    _bad(case, rf"{name} must be a 1D array; got shape \({x.size}, 1\)", **{name: arr[:, None]})
+
+
+def test_empty_x(case):
+    e = np.array([])
+    _bad(case, r"x is empty", x=e, volume=e, f=e)
+
+
+@pytest.mark.parametrize("value", [0.0, -0.1])
+def test_non_positive_volume(case, value):
+    x, vol, f, h = case
+    v = vol.copy()
+    v[2] = value
+    _bad(case, r"volume must be positive", volume=v)
+
+
+def test_numpy_scalars_are_accepted_for_h_and_cond_limit(case):
+    # h and cond_limit often come out of NumPy arithmetic; a positive NumPy integer is a
+    # valid value, not "not a positive finite number".
+    x, vol, f, _ = case
+    ref_res = sphconv.gradient("rk2", x, vol, f, 1.0, cond_limit=1e12)
+    for h in (np.float64(1.0), np.float32(1.0), np.int64(1), 1):
+        res = sphconv.gradient("rk2", x, vol, f, h)
+        assert np.array_equal(res.grad, ref_res.grad), type(h)
+    res = sphconv.gradient("rk2", x, vol, f, 1.0, cond_limit=np.int64(10 ** 12))
+    assert np.array_equal(res.grad, ref_res.grad)
+
+
+# ------------------------------------------------------------------ results
+
+
+def test_docstring_example_runs():
+    failures, tried = doctest.testmod(sphconv.api, verbose=False)
+    assert tried >= 1 and failures == 0
+
+
+def test_result_fields_and_counts(case):
+    x, vol, f, h = case
+    for method in METHODS:
+        res = sphconv.gradient(method, x, vol, f, h)
+        for arr in (res.grad, res.cond, res.flag, res.n_neighbours):
+            assert arr.shape == x.shape
+        assert res.grad.dtype == np.float64 and res.flag.dtype == np.int8
+        lo, hi = sphconv.windows(x, 2.0 * h)
+        assert np.array_equal(res.n_neighbours, hi - lo)
+        assert res.n_singular == int(np.count_nonzero(res.flag))
+        counts = res.flag_counts()
+        assert set(counts) == {"too_few_neighbours", "singular", "ill_conditioned"}
+        assert sum(counts.values()) == res.n_singular
+        assert np.array_equal(np.isnan(res.grad), res.flag != 0)
+
+
+def test_prepare_and_run_prepared_equal_gradient(case):
+    x, vol, f, h = case
+    prepared = sphconv.prepare(x, vol, h)
+    for method in METHODS:
+        a = sphconv.api.run_prepared(method, prepared, f, h)
+        b = sphconv.gradient(method, x, vol, f, h)
+        assert np.array_equal(a.grad, b.grad, equal_nan=True)
+        assert np.array_equal(a.flag, b.flag)
+
+
+def test_inputs_are_not_modified(case):
+    x, vol, f, h = case
+    copies = [a.copy() for a in (x, vol, f)]
+    for method in METHODS:
+        sphconv.gradient(method, x, vol, f, h)
+    for a, b in zip((x, vol, f), copies):
+        assert np.array_equal(a, b)
+
+
+def test_list_inputs_accepted(case):
+    x, vol, f, h = case
+    a = sphconv.gradient("kgc", list(x), list(vol), list(f), h)
+    b = sphconv.gradient("kgc", x, vol, f, h)
+    assert np.array_equal(a.grad, b.grad)
+
+
+@pytest.mark.parametrize("kernel", list(sphconv.KERNELS))
+@pytest.mark.parametrize("kappa", [None, 1.5, 3.0])
+def test_support_radius_follows_kernel_and_kappa(kernel, kappa):
+    x, vol = sphconv.make_particles("jittered", 0.0, 2.0, 0.05, seed=1)
+    h = 0.1
+    res = sphconv.gradient("rk1", x, vol, x, h, kernel=kernel, kappa=kappa)
+    radius = ref.support_radius(kernel, h, kappa)
+    brute = [nb.size for nb in ref.brute_neighbours(x, radius)]
+    assert np.array_equal(res.n_neighbours, brute)
+
+
+def test_single_particle():
+    for method, meth in METHODS.items():
+        res = sphconv.gradient(method, [0.5], [1.0], [2.0], 0.1)
+        if meth.min_neighbours > 1:
+            assert res.flag[0] == 1 and np.isnan(res.grad[0])
+        else:
+            assert res.flag[0] == 0 and res.grad[0] == 0.0
+
+
+# ------------------------------------------------------------------ threads
+
+
+@pytest.fixture
+def restore_threads():
+    before = numba.get_num_threads()
+    yield
+    numba.set_num_threads(before)
+
+
+def test_thread_count_invariance(restore_threads):
+    # Every particle is computed independently (no reductions across particles), so the
+    # result must not depend on how prange splits the work: bit for bit, NaNs included.
+    # 5001 particles = 20 chunks of rkp's 256 and ~2500 particles per thread.
+    n_max = numba.config.NUMBA_NUM_THREADS
+    assert n_max >= 2, "need >= 2 Numba threads to test invariance (conftest sets it)"
+    x, vol = sphconv.make_particles("random", 0.0, 2.0, 2.0 / 5000, seed=3)
+    h = 1.5 * 2.0 / 5000
+    f = np.sin(5.0 * x) + x ** 3
+    prepared = sphconv.prepare(x, vol, h)
+    results = {}
+    for threads in (1, n_max):
+        numba.set_num_threads(threads)
+        assert numba.get_num_threads() == threads
+        results[threads] = {m: sphconv.api.run_prepared(m, prepared, f, h) for m in METHODS}
+    n_flagged = 0
+    for m in METHODS:
+        a, b = results[1][m], results[n_max][m]
+        assert np.array_equal(a.grad, b.grad, equal_nan=True), m
+        assert np.array_equal(a.cond, b.cond, equal_nan=True), m
+        assert np.array_equal(a.flag, b.flag), m
+        n_flagged += a.n_singular
+    assert n_flagged > 0, "the case should include flagged (NaN) particles"
