@@ -77,7 +77,8 @@ def prepare(x, volume, h, kernel="cubic_spline", kappa=None):
         raise ValueError(
             f"x must be strictly increasing; x[{bad}] = {x[bad]!r} >= x[{bad + 1}] = {x[bad + 1]!r}"
             " (sort the particles and merge coincident ones)")
-    if not (isinstance(h, (int, float, np.floating)) and math.isfinite(h) and h > 0):
+    if isinstance(h, bool) or not (isinstance(h, (int, float, np.integer, np.floating))
+                                   and math.isfinite(h) and h > 0):
         raise ValueError(f"h must be a positive finite number; got {h!r}")
     kern = get_kernel(kernel)
     if kappa is not None and not (math.isfinite(kappa) and kappa > 0):
@@ -125,7 +126,8 @@ def gradient(method, x, volume, f, h, kernel="cubic_spline", kappa=None,
     non-positive volumes, h, kappa or cond_limit.
     """
     get_method(method)
-    if not (isinstance(cond_limit, (int, float, np.floating)) and cond_limit > 0):
+    if isinstance(cond_limit, bool) or not (
+            isinstance(cond_limit, (int, float, np.integer, np.floating)) and cond_limit > 0):
         raise ValueError(f"cond_limit must be a positive number; got {cond_limit!r}")
     prepared = prepare(x, volume, h, kernel, kappa)
     return run_prepared(method, prepared, f, h, cond_limit)

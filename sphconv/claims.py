@@ -871,3 +871,27 @@ def format_check(df: pd.DataFrame, width: int = 100) -> str:
     recorded = ", ".join(f"{counts.get(s, 0)} {s.replace('_', ' ')}" for s in STATUSES)
     out.append(f"{n} claims: {n - fails} pass, {fails} fail (as recorded: {recorded})")
     return "\n".join(out)
+
+
+def markdown_report(df: pd.DataFrame) -> str:
+    """The reproduction report: one row per claim (Markdown), then a summary line."""
+    if df.empty:
+        return "No claims in this study.\n"
+
+    def cell(v):
+        return str(v).replace("|", "\\|").replace("\n", " ")
+
+    lines = ["| scene / id | the paper says | sphconv measured | holds | check |",
+             "| --- | --- | --- | --- | --- |"]
+    holds = {"reproduced": "yes", "partial": "in part", "not_reproduced": "no"}
+    for _, r in df.iterrows():
+        measured = cell(r["measured"])
+        if r["note"]:
+            measured += f" -- {cell(r['note'])}"
+        lines.append(f"| {r['scene']} / {r['id']} | {cell(r['claim'])} | {measured} | "
+                     f"{holds.get(r['status'], r['status'])} | {r['verdict']} |")
+    n, fails = len(df), int((df["verdict"] == "fail").sum())
+    lines += ["", f"{n} checks: {n - fails} pass, {fails} fail. \"holds\" is whether the paper's "
+              "claim reproduces under sphconv's defaults; \"check\" is whether the measured "
+              "behaviour is still what the config records."]
+    return "\n".join(lines) + "\n"

@@ -63,7 +63,26 @@ def main():
               help="Keep only the N coarsest dx levels of every scene (a reduced run).")
 @click.option("--budget", type=click.FloatRange(min=0.0), default=None,
               help="Override every scene's timing budget in seconds (0: the minimum repeats).")
-def run(config, out, force, dry_run, quiet, particles, threads, allow_large, max_levels, budget):
+@click.option("--executor", type=click.Choice(["inprocess", "processes", "dask"]), default="inprocess",
+              show_default=True, help="Where cases run: in this process, a local pool of worker "
+              "processes, or a dask cluster (pip install 'sphconv[dask]').")
+@click.option("--scheduler", default=None, metavar="ADDRESS",
+              help="Dask scheduler address, e.g. tcp://HOST:8786 (default: start a local cluster "
+                   "of --jobs worker processes).")
+@click.option("--jobs", "-j", type=click.IntRange(min=1), default=None,
+              help="Worker processes for --executor processes, or for the local dask cluster "
+                   "(default: one per core).")
+@click.option("--threads-per-worker", type=click.IntRange(min=1), default=None,
+              help="Numba threads per case on a worker (default: the host's cores divided by the "
+                   "cases it runs at once, at least 1).")
+@click.option("--exclusive-timing", is_flag=True,
+              help="Run one case per worker at a time (dask: workers need --resources timing=1; "
+                   "processes: single-threaded workers, one per core).")
+@click.option("--retries", type=click.IntRange(min=0), default=1, show_default=True,
+              help="Times a case whose worker was lost (or whose task raised) is run again before "
+                   "it is recorded as failed.")
+def run(config, out, force, dry_run, quiet, particles, threads, allow_large, max_levels, budget,
+        executor, scheduler, jobs, threads_per_worker, exclusive_timing, retries):
     """Run the study in CONFIG (a TOML file) and write tidy tables of error and run time.
 
     Cases already in the cache with the same parameters and code version are
@@ -73,6 +92,8 @@ def run(config, out, force, dry_run, quiet, particles, threads, allow_large, max
     Example:
       sphconv run configs/smoke.toml --out /tmp/smoke
       sphconv run configs/paper.toml --dry-run
+      sphconv run configs/paper.toml --executor processes --jobs 4
+      sphconv run configs/paper.toml --executor dask --scheduler tcp://HOST:8786
     """
     from .config import load_study
     from .store import Store
@@ -91,6 +112,11 @@ def run(config, out, force, dry_run, quiet, particles, threads, allow_large, max
                             "threads Numba was started with")
         numba.set_num_threads(threads)
     echo = (lambda *a, **k: None) if quiet else click.echo
+    from .executors import make_executor
+
+    executor = make_executor(executor, scheduler=scheduler, jobs=jobs,
+                             threads_per_worker=threads_per_worker, exclusive_timing=exclusive_timing,
+                             retries=retries, echo=lambda m: click.echo(m, err=True))
     store = Store(root)
     if dry_run:
         summary = run_study(study, store, dry_run=True, force=force, particles=conds, echo=click.echo)
@@ -99,7 +125,7 @@ def run(config, out, force, dry_run, quiet, particles, threads, allow_large, max
         progress, finish = _progress(quiet)
         try:
             summary = run_study(study, store, force=force, particles=conds, allow_large=allow_large,
-                                echo=click.echo, progress=progress)
+                                echo=click.echo, progress=progress, executor=executor)
         finally:
             finish()
     echo(f"{summary.n_cases} cases: {summary.n_run} computed, {summary.n_cached} from cache, "
@@ -194,29 +220,41 @@ def plot(results_dir, formats):
     Example:
       sphconv plot results/paper --format png --format svg
     """
-    from .analysis import write_slopes
+    from .analysis import write_analysis
     from .plots import plot_results
 
     root = Path(results_dir) if results_dir else _default_results()
-    write_slopes(root)
+    write_analysis(root)
     for path in plot_results(root, formats=tuple(formats)):
         click.echo(str(path))
 
 
 @main.command()
 @click.argument("results_dir", required=False, type=click.Path(file_okay=False))
-def check(results_dir):
+@click.option("--exclude", multiple=True, metavar="ID",
+              help="Leave out the claim with this id (repeatable), e.g. for a reduced run.")
+@click.option("--report", type=click.Path(dir_okay=False), default=None,
+              help="Also write the reproduction report (Markdown) to this file.")
+def check(results_dir, exclude, report):
     """Check the claims (expectations) of the study against its tables; exit 1 if one fails.
 
     \b
     Example:
-      sphconv check results/paper
+      sphconv check results/paper --report results/paper/report.md
     """
-    from .claims import check as run_check, format_check
+    from .claims import check as run_check, format_check, markdown_report
 
     root = Path(results_dir) if results_dir else _default_results()
     df = run_check(root)
+    unknown = sorted(set(exclude) - set(df["id"])) if len(df) else sorted(exclude)
+    if unknown:
+        raise UserError(f"--exclude: no claim with id {', '.join(unknown)}; "
+                        f"ids: {', '.join(df['id']) if len(df) else '(none)'}")
+    if exclude:
+        df = df[~df["id"].isin(exclude)].reset_index(drop=True)
     click.echo(format_check(df))
+    if report:
+        Path(report).write_text(markdown_report(df))
     if (df["verdict"] == "fail").any():
         sys.exit(EXIT_FAILED)
 

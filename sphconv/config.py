@@ -307,8 +307,10 @@ def _scene(ctx, i, raw, defaults):
     if not isinstance(expect, list):
         ctx.fail(f"{key}.expect", "expected a list of tables ([[scenes.expect]])")
     try:  # the validators name the key; add the file
-        figs = tuple(plots.validate_figure(fg, f"{k('figures')}[{j}]")
-                     for j, fg in enumerate(_list(ctx, k("figures"), figures)))
+        if figures == []:  # a scene that only holds claims draws nothing
+            figs = ()
+        else:
+            figs = tuple(plots.validate_figures(_list(ctx, k("figures"), figures), k("figures")))
         exps = tuple(claims.validate_expectation(e, f"{key}.expect[{j}]") for j, e in enumerate(expect))
     except ConfigError as e:
         raise ConfigError(str(e), path=ctx.path) from None

@@ -46,7 +46,9 @@ def n_intervals(a: float, b: float, dx: float) -> int:
 
 
 def _nodes(a, b, n, dx, rng):
-    return a + dx * np.arange(n + 1, dtype=np.float64)
+    x = a + dx * np.arange(n + 1, dtype=np.float64)
+    x[-1] = b  # a + N dx rounds, and may land just outside [a, b]
+    return x
 
 
 def _cells(a, b, n, dx, rng):
@@ -68,6 +70,10 @@ def _jittered(a, b, n, dx, rng, jitter=0.25, base="nodes"):
 def _graded(a, b, n, dx, rng, ratio=1.05):
     if not (ratio > 0.0 and math.isfinite(ratio)):
         raise ValueError(f"graded ratio must be a positive number; got {ratio!r}")
+    if n * math.log(max(ratio, 1.0 / ratio)) > 700.0:
+        raise ValueError(f"graded ratio {ratio!r} over {n} intervals spans ratio**N = "
+                         f"e^{n * math.log(max(ratio, 1 / ratio)):.0f}, beyond float64; "
+                         "use a ratio closer to 1 or fewer intervals")
     gaps = ratio ** np.arange(n, dtype=np.float64)
     edges = np.concatenate(([0.0], np.cumsum(gaps)))
     x = a + (b - a) * edges / edges[-1]

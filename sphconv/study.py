@@ -407,6 +407,10 @@ def run_study(study: Study, store, *, force=False, dry_run=False, particles=None
     threads = numba.get_num_threads()
     host = socket.gethostname()
     started = _now()
+    load_start = _load()
+    if load_start is not None and load_start > 0.5 * (os.cpu_count() or 1):
+        echo(f"warning: the load average is {load_start:.2f} on {os.cpu_count()} cores; run "
+             "times measured now share the machine and are not comparable with a quiet run")
     results = {k: v for k, v in cached.items()}
 
     stop = {"requested": False}
@@ -450,7 +454,8 @@ def run_study(study: Study, store, *, force=False, dry_run=False, particles=None
         store.write_tables(table, study, {
             "started": started, "finished": _now(), "n_cases": len(unique),
             "n_run": summary.n_run, "n_cached": summary.n_cached,
-            "interrupted": summary.interrupted, "code_version": version})
+            "interrupted": summary.interrupted, "code_version": version,
+            "load_average_start": load_start, "load_average_end": _load()})
     summary.n_failed = sum(1 for c in unique
                            if results.get(c.key(version), {}).get("status") == "failed")
     return summary
@@ -461,6 +466,13 @@ def _store_row(store, results, case, version, row, host):
     row = dict(row, code_version=version, host=host)
     results[key] = row
     store.append_cache(key, row)
+
+
+def _load():
+    try:
+        return round(os.getloadavg()[0], 2)
+    except (OSError, AttributeError):  # pragma: no cover
+        return None
 
 
 def _now() -> str:
