@@ -67,8 +67,9 @@ def main():
               show_default=True, help="Where cases run: in this process, a local pool of worker "
               "processes, or a dask cluster (pip install 'sphconv[dask]').")
 @click.option("--scheduler", default=None, metavar="ADDRESS",
-              help="Dask scheduler address, e.g. tcp://HOST:8786 (default: start a local cluster "
-                   "of --jobs worker processes).")
+              help="Dask scheduler address, e.g. tcp://HOST:8786, or the JSON file of `dask "
+                   "scheduler --scheduler-file` (default: start a local cluster of --jobs worker "
+                   "processes).")
 @click.option("--jobs", "-j", type=click.IntRange(min=1), default=None,
               help="Worker processes for --executor processes, or for the local dask cluster "
                    "(default: one per core).")

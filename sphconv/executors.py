@@ -419,6 +419,14 @@ class DaskExecutor:
                                        dashboard_address=":0", silence_logs=logging.ERROR,
                                        resources={"timing": 1} if self.exclusive_timing else None)
             return Client(cluster, set_as_default=False), cluster, True
+        if isinstance(s, str) and s.endswith(".json"):  # dask scheduler --scheduler-file
+            if not os.path.exists(s):
+                raise UserError(f"no dask scheduler file {s}; start the scheduler with "
+                                f"`dask scheduler --scheduler-file {s}`")
+            try:
+                return Client(scheduler_file=s, set_as_default=False), None, True
+            except Exception as e:
+                raise UserError(f"cannot connect to the dask scheduler of {s}: {e}") from None
         address = s if isinstance(s, str) else getattr(s, "scheduler_address", None)
         if not address:
             raise UserError(f"cannot use {s!r} as a dask scheduler: give its address "

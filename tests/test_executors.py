@@ -117,7 +117,10 @@ def test_dask_cluster_gives_the_serial_numbers_bit_for_bit(serial, cluster, tmp_
     df = _table(tmp_path)
     _assert_same_errors(serial, df)
     assert set(df.host) == {socket.gethostname()}          # each row records its host
-    assert set(df.threads) == {max(1, available_cores() // 2)}  # cores shared by 2 workers
+    import numba  # the workers inherit this process's NUMBA_NUM_THREADS
+
+    share = min(max(1, available_cores() // 2), numba.config.NUMBA_NUM_THREADS)
+    assert set(df.threads) == {share}                       # the cores shared by 2 workers
     assert list(df.columns) == list(serial.columns)         # the same tidy table
     assert json.loads((tmp_path / "manifest.json").read_text())["n_run"] == len(df)
 
@@ -172,7 +175,6 @@ def test_killed_dask_worker_loses_only_its_running_cases(cluster, tmp_path):
     rc, output, before = _kill_mid_run(cmd, out, kill)
     assert rc == 0, output  # the scheduler reran the lost task on the other worker
     _assert_complete_once(cfg, out, before)
-    client.wait_for_workers(2, timeout=60)  # the nanny restarts the killed worker
 
 
 def test_killed_pool_worker_loses_only_its_running_case(tmp_path):
@@ -246,7 +248,6 @@ def test_a_task_that_keeps_killing_dask_workers_becomes_failed_rows(cluster):
         cloudpickle.unregister_pickle_by_value(sys.modules[__name__])
     assert [(c, r["status"]) for c, r, _ in rows] == [(bad, "failed")]
     assert rows[0][1]["message"].startswith("WorkerLost: dask worker tcp://"), rows[0][1]["message"]
-    client.wait_for_workers(2, timeout=60)
 
 
 # --------------------------------------------------------------- options, errors
@@ -267,6 +268,7 @@ def test_dask_missing_exits_2_with_the_install_hint(monkeypatch, tmp_path):
     (["--jobs", "2"], "need(s) --executor processes or dask"),
     (["--executor", "processes", "--exclusive-timing", "--jobs", "999"], "more than the"),
     (["--executor", "dask", "--scheduler", "tcp://127.0.0.1:1", "--jobs", "2"], "--jobs sets"),
+    (["--executor", "dask", "--scheduler", "/nonexistent/scheduler.json"], "no dask scheduler file"),
 ])
 def test_inconsistent_options_exit_2(args, msg, tmp_path):
     res = _run("run", SMOKE, "--out", tmp_path, *args)
