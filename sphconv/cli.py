@@ -63,9 +63,10 @@ def main():
               help="Keep only the N coarsest dx levels of every scene (a reduced run).")
 @click.option("--budget", type=click.FloatRange(min=0.0), default=None,
               help="Override every scene's timing budget in seconds (0: the minimum repeats).")
-@click.option("--executor", type=click.Choice(["inprocess", "processes", "dask"]), default="inprocess",
-              show_default=True, help="Where cases run: in this process, a local pool of worker "
-              "processes, or a dask cluster (pip install 'sphconv[dask]').")
+@click.option("--executor", type=click.Choice(["inprocess", "processes", "dask"]), default=None,
+              help="Where cases run: in this process (default), a local pool of worker "
+              "processes, or a dask cluster (pip install 'sphconv[dask]'); the study's [run] "
+              "table may set it.")
 @click.option("--scheduler", default=None, metavar="ADDRESS",
               help="Dask scheduler address, e.g. tcp://HOST:8786, or the JSON file of `dask "
                    "scheduler --scheduler-file` (default: start a local cluster of --jobs worker "
@@ -76,12 +77,12 @@ def main():
 @click.option("--threads-per-worker", type=click.IntRange(min=1), default=None,
               help="Numba threads per case on a worker (default: the host's cores divided by the "
                    "cases it runs at once, at least 1).")
-@click.option("--exclusive-timing", is_flag=True,
+@click.option("--exclusive-timing/--shared-timing", default=None,
               help="Run one case per worker at a time (dask: workers need --resources timing=1; "
                    "processes: single-threaded workers, one per core).")
-@click.option("--retries", type=click.IntRange(min=0), default=1, show_default=True,
+@click.option("--retries", type=click.IntRange(min=0), default=None,
               help="Times a case whose worker was lost (or whose task raised) is run again before "
-                   "it is recorded as failed.")
+                   "it is recorded as failed (default 1).")
 def run(config, out, force, dry_run, quiet, particles, threads, allow_large, max_levels, budget,
         executor, scheduler, jobs, threads_per_worker, exclusive_timing, retries):
     """Run the study in CONFIG (a TOML file) and write tidy tables of error and run time.
@@ -96,11 +97,9 @@ def run(config, out, force, dry_run, quiet, particles, threads, allow_large, max
       sphconv run configs/paper.toml --executor processes --jobs 4
       sphconv run configs/paper.toml --executor dask --scheduler tcp://HOST:8786
     """
-    from .config import load_study
+    from .config import load_study, reduced
     from .store import Store
     from .study import parse_particles_filter, run_study
-
-    from .config import reduced
 
     study = reduced(load_study(config), max_levels=max_levels, budget_s=budget)
     conds = parse_particles_filter(particles)
@@ -115,9 +114,14 @@ def run(config, out, force, dry_run, quiet, particles, threads, allow_large, max
     echo = (lambda *a, **k: None) if quiet else click.echo
     from .executors import make_executor
 
-    executor = make_executor(executor, scheduler=scheduler, jobs=jobs,
-                             threads_per_worker=threads_per_worker, exclusive_timing=exclusive_timing,
-                             retries=retries, echo=lambda m: click.echo(m, err=True))
+    given = dict(executor=executor, scheduler=scheduler, jobs=jobs,
+                 threads_per_worker=threads_per_worker, exclusive_timing=exclusive_timing,
+                 retries=retries)
+    opts = {k: (v if v is not None else study.run.get(k)) for k, v in given.items()}
+    kind = opts.pop("executor") or "inprocess"
+    opts["exclusive_timing"] = bool(opts["exclusive_timing"])
+    opts["retries"] = 1 if opts["retries"] is None else opts["retries"]
+    executor = make_executor(kind, echo=lambda m: click.echo(m, err=True), **opts)
     store = Store(root)
     if dry_run:
         summary = run_study(study, store, dry_run=True, force=force, particles=conds, echo=click.echo)

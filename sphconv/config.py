@@ -85,6 +85,7 @@ class Study:
     path: str
     text: str
     scenes: tuple[Scene, ...] = field(default_factory=tuple)
+    run: dict = field(default_factory=dict)  # where to run: the [run] table
 
     @property
     def config_hash(self) -> str:
@@ -348,7 +349,7 @@ def parse_study(text: str, path: str = "<string>") -> Study:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise ConfigError(f"TOML syntax error: {e}", path=path) from None
-    _check_keys(ctx, "", data, ("study", "defaults", "scenes"))
+    _check_keys(ctx, "", data, ("study", "defaults", "scenes", "run"))
     st = data.get("study")
     if st is None:
         ctx.fail("study", "missing the [study] table (it needs at least name = \"...\")")
@@ -374,7 +375,30 @@ def parse_study(text: str, path: str = "<string>") -> Study:
     if out is not None:
         _str(ctx, "study.out", out)
     return Study(name=name, description=_str(ctx, "study.description", st.get("description", "")),
-                 out=out, path=str(path), text=text, scenes=scenes)
+                 out=out, path=str(path), text=text, scenes=scenes,
+                 run=_run_table(ctx, data.get("run", {})))
+
+
+def _run_table(ctx, raw):
+    """[run]: where the cases run (command-line options win over it)."""
+    _check_keys(ctx, "run", raw, ("executor", "scheduler", "jobs", "threads_per_worker",
+                                  "exclusive_timing", "retries"))
+    out = {}
+    if "executor" in raw:
+        out["executor"] = _choice(ctx, "run.executor", raw["executor"],
+                                  ("inprocess", "processes", "dask"), "executor")
+    if "scheduler" in raw:
+        out["scheduler"] = _str(ctx, "run.scheduler", raw["scheduler"])
+    for k in ("jobs", "threads_per_worker"):
+        if k in raw:
+            out[k] = _int(ctx, f"run.{k}", raw[k], lo=1)
+    if "retries" in raw:
+        out["retries"] = _int(ctx, "run.retries", raw["retries"], lo=0)
+    if "exclusive_timing" in raw:
+        if not isinstance(raw["exclusive_timing"], bool):
+            ctx.fail("run.exclusive_timing", f"expected true or false; got {raw['exclusive_timing']!r}")
+        out["exclusive_timing"] = raw["exclusive_timing"]
+    return out
 
 
 def reduced(study: Study, max_levels: int | None = None, budget_s: float | None = None) -> Study:

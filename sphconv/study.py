@@ -390,8 +390,10 @@ def run_study(study: Study, store, *, force=False, dry_run=False, particles=None
              f"in {store.cache_path} ignored; those cases are recomputed")
     conds = particles
     want_particles = {c for c in unique if conds is not None and _matches(c, conds)}
+    # A failed case (an exception, a lost worker) is tried again on the next run.
     todo = [c for c in unique
             if force or c.key(version) not in cached
+            or cached[c.key(version)].get("status") == "failed"
             or (c in want_particles and not store.particles_path(c.key(version)).exists())]
     summary.n_cached = len(unique) - len(todo)
     if dry_run:
@@ -455,7 +457,8 @@ def run_study(study: Study, store, *, force=False, dry_run=False, particles=None
             "started": started, "finished": _now(), "n_cases": len(unique),
             "n_run": summary.n_run, "n_cached": summary.n_cached,
             "interrupted": summary.interrupted, "code_version": version,
-            "load_average_start": load_start, "load_average_end": _load()})
+            "load_average_start": load_start, "load_average_end": _load(),
+            "executor": executor.describe() if executor is not None else {"executor": "inprocess"}})
     summary.n_failed = sum(1 for c in unique
                            if results.get(c.key(version), {}).get("status") == "failed")
     return summary
