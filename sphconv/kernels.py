@@ -12,9 +12,10 @@ scalar functions of ``q = |r| / h >= 0``:
 and the constants ``kappa`` (natural support radius in units of h) and
 ``sigma`` (the 1D normalisation, so that the kernel integrates to one).
 
-The jitted gradient kernels reach a shape through ``shape_w(kid, q)`` and
-``shape_dw(kid, q)``, which branch on the kernel's index in the registry (Numba
-cannot cache code that takes jitted functions as arguments across processes).
+Jitted code reaches a shape through the kernel's index in the registry (Numba
+cannot cache code that takes jitted functions as arguments across processes):
+``shape_w(kid, q)`` and ``shape_dw(kid, q)`` branch on it per value, ``pair_table``
+once per block of particles.
 
 Overriding kappa (the paper's kappa is a parameter) stretches the shape so its
 support becomes ``kappa_new * h`` while it still integrates to one::
@@ -22,18 +23,25 @@ support becomes ``kappa_new * h`` while it still integrates to one::
     W(r, h; kappa_new) = sigma * s / h * w(s |r| / h),   s = kappa / kappa_new
 
 ``Kernel.scaled(kappa_new)`` returns ``(qscale, norm) = (s, sigma * s)``; the
-gradient methods take exactly these two numbers.  To add a kernel, write its two
-jitted functions, add one ``Kernel`` line to ``_KERNEL_LIST`` and one branch to
-``shape_w`` and ``shape_dw``, all in this file.
+gradient methods take exactly these two numbers.
+
+``pair_table`` fills, for a block of particles, the scaled offset and the two shape
+values of every unordered pair ``(b, b + k)`` in one vectorisable loop per offset
+``k``; the gradient methods read it instead of evaluating the kernel once per ordered
+pair (half the evaluations, and a loop free of the ``kid`` branch that SIMD can run).
+
+To add a kernel, write its two jitted functions, add one ``Kernel`` line to
+``_KERNEL_LIST`` and one branch each to ``shape_w``, ``shape_dw`` and ``pair_table``,
+all in this file.
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
 
-from numba import njit
+from numba import njit, uint64
 
-__all__ = ["Kernel", "KERNELS", "get_kernel"]
+__all__ = ["Kernel", "KERNELS", "get_kernel", "pair_table"]
 
 
 @njit(cache=True)
@@ -195,6 +203,56 @@ def shape_dw(kid, q):
     if kid == 4:
         return _wendland_c6_dw(q)
     return _gaussian_dw(q)
+
+
+@njit(inline="always")
+def _fill_rows(x, h, qscale, c0, c1, kmax, S, Wt, Dt, w, dw, with_w):
+    """Rows k = 0..kmax of the pair table for the bases b in [c0, c1) (see pair_table)."""
+    n = uint64(x.size)
+    ncol = uint64(c1 - c0)
+    first = uint64(c0)
+    for k in range(uint64(kmax) + uint64(1)):
+        row = k * ncol
+        stop = min(uint64(c1), n - k) if k < n else first
+        for b in range(first, stop):
+            s = (x[b] - x[b + k]) / h
+            q = abs(s) * qscale
+            S[row + (b - first)] = s
+            if with_w:
+                Wt[row + (b - first)] = w(q)
+            Dt[row + (b - first)] = dw(q)
+
+
+@njit(inline="always")
+def _fill(x, h, qscale, c0, c1, kmax, S, Wt, Dt, w, dw, with_w):
+    if with_w:
+        _fill_rows(x, h, qscale, c0, c1, kmax, S, Wt, Dt, w, dw, True)
+    else:
+        _fill_rows(x, h, qscale, c0, c1, kmax, S, Wt, Dt, w, dw, False)
+
+
+@njit(cache=True, error_model="numpy")
+def pair_table(kid, x, h, qscale, c0, c1, kmax, S, Wt, Dt, with_w):
+    """Shape values of the unordered pairs (b, b + k), b in [c0, c1), 0 <= k <= kmax.
+
+    With ``ncol = c1 - c0`` and ``e = k * ncol + (b - c0)`` it writes
+    ``S[e] = (x[b] - x[b + k]) / h``, ``Dt[e] = dw(|S[e]| qscale)`` and, if
+    ``with_w``, ``Wt[e] = w(|S[e]| qscale)`` for every ``b + k < x.size``: exactly the
+    numbers the per-pair formula gives, since ``x_i - x_j = -(x_j - x_i)`` in floating
+    point.  The kernel branch is taken once per call, outside the loops.
+    """
+    if kid == 0:
+        _fill(x, h, qscale, c0, c1, kmax, S, Wt, Dt, _cubic_w, _cubic_dw, with_w)
+    elif kid == 1:
+        _fill(x, h, qscale, c0, c1, kmax, S, Wt, Dt, _quintic_w, _quintic_dw, with_w)
+    elif kid == 2:
+        _fill(x, h, qscale, c0, c1, kmax, S, Wt, Dt, _wendland_c2_w, _wendland_c2_dw, with_w)
+    elif kid == 3:
+        _fill(x, h, qscale, c0, c1, kmax, S, Wt, Dt, _wendland_c4_w, _wendland_c4_dw, with_w)
+    elif kid == 4:
+        _fill(x, h, qscale, c0, c1, kmax, S, Wt, Dt, _wendland_c6_w, _wendland_c6_dw, with_w)
+    else:
+        _fill(x, h, qscale, c0, c1, kmax, S, Wt, Dt, _gaussian_w, _gaussian_dw, with_w)
 
 
 @dataclass(frozen=True)

@@ -29,17 +29,31 @@ reproducing kernels; for kgc and cgck, whose "matrix" is the 1x1 normalisation
 A_i (continuum value 1 inside, 1/2 at an end), it is ``1 / |A_i|``, the
 amplification the correction applies.  Methods that invert nothing report NaN.
 
-To add a method: write its jitted kernel with the shared signature and add one
-``Method`` entry to ``METHODS``.
+How the kernels run (performance, not part of the contract)
+-----------------------------------------------------------
+Particles are processed in chunks of ``_CHUNK`` (one ``prange`` iteration each),
+split into blocks whose windows have similar extents.  For a block, ``pair_table``
+(kernels.py) evaluates s, w and dw once per unordered pair, and the pairs are then
+swept by offset ``d = j - i``: for each d one loop over the block's particles, which
+LLVM vectorises, adding into per-particle accumulator rows.  Each particle still
+receives its terms in ascending j, with the same floating-point operations as the
+per-pair formula ``_pair``, so the results are bit-identical to a plain double loop
+over the window; slots outside a particle's window add an exact zero (accumulators
+start at +0.0 and so never become -0.0).  The per-particle finish is written
+branch-free so that it vectorises too.
+
+To add a method: write its jitted kernel with the shared signature (usually an
+``_acc_*`` function for ``_sweep`` and a finish loop) and add one ``Method`` entry
+to ``METHODS``.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit, prange
+from numba import int64, njit, prange, uint64
 
-from .kernels import shape_dw, shape_w
+from .kernels import pair_table, shape_dw, shape_w
 
 __all__ = ["Method", "METHODS", "get_method", "FLAG_NAMES", "MAX_ORDER"]
 
@@ -47,11 +61,21 @@ FLAG_OK, FLAG_FEW, FLAG_SINGULAR, FLAG_ILLCOND = 0, 1, 2, 3
 FLAG_NAMES = {0: "ok", 1: "too_few_neighbours", 2: "singular", 3: "ill_conditioned"}
 MAX_ORDER = 6
 _CHUNK = 256
+# Accumulator row r of a chunk starts at r * _ROW.  The padding keeps rows from being a
+# multiple of 4 KiB apart (a load then waits on an unrelated store to the row 4 KiB
+# below: 4K aliasing, about 20% of the sweep time of rk2).  Unsigned offsets keep Numba
+# from emitting negative-index wraparound, which would stop LLVM from vectorising.
+_ROW = _CHUNK + 8
+_ROWU = np.uint64(_ROW)
+_R = tuple(np.uint64(r * _ROW) for r in range(16))
 
 
 @njit
 def _pair(x, vol, h, kid, qscale, norm, i, j):
-    """Scaled offset s and the weights a = V W, b = h V dW/dx_i of the pair (i, j)."""
+    """Scaled offset s and the weights a = V W, b = h V dW/dx_i of the pair (i, j).
+
+    The reference arithmetic: the sweeps below reproduce it bit for bit.
+    """
     s = (x[i] - x[j]) / h
     q = abs(s) * qscale
     vh = vol[j] / h * norm
@@ -61,169 +85,332 @@ def _pair(x, vol, h, kid, qscale, norm, i, j):
     return s, a, b
 
 
-@njit
+@njit(inline="always")
 def _few(lo, hi, i, need):
     return hi[i] - lo[i] < need
+
+
+# ------------------------------------------------------------- the pair sweep
+
+
+@njit(inline="always")
+def _hull(lo, hi, i0, i1):
+    """``(K, j0, j1, pairs)`` of the block [i0, i1): the largest |j - i| over its windows,
+    the hull [j0, j1) of the non-empty windows and their number of pairs; ``K = -1`` if
+    every window is empty.  Branch-free, so that it vectorises."""
+    kmax = -1
+    j0 = lo[i0] + hi[i0] + i1  # above any index; the first non-empty window replaces it
+    j1 = -1
+    pairs = 0
+    for i in range(uint64(i0), uint64(i1)):
+        w = hi[i] - lo[i]
+        some = w > 0
+        k = max(int64(i) - lo[i], hi[i] - 1 - int64(i), 0)
+        kmax = max(kmax, k if some else -1)
+        j0 = min(j0, lo[i] if some else j0)
+        j1 = max(j1, hi[i] if some else -1)
+        pairs += w if some else 0
+    return kmax, j0, j1, pairs
+
+
+@njit(inline="always")
+def _worth(kmax, pairs, count):
+    """Whether sweeping the 2K + 1 offsets of ``count`` particles costs < 3x their pairs."""
+    return (2 * kmax + 1) * count <= 3 * pairs + 64
+
+
+@njit(inline="always")
+def _block_end(lo, hi, i0, c1):
+    """End of the block that starts at i0: grow it while ``_worth`` holds."""
+    kmax = 0
+    pairs = 0
+    i = i0
+    while i < c1:
+        w = max(hi[i] - lo[i], 0)
+        k = max(kmax, i - lo[i], hi[i] - 1 - i, 0) if w > 0 else kmax
+        if i > i0 and not _worth(k, pairs + w, i - i0 + 1):
+            break
+        kmax = k
+        pairs += w
+        i += 1
+    return i
+
+
+@njit(inline="always")
+def _block_tables(x, vol, h, kid, qscale, norm, i0, i1, kmax, j0, j1, with_w):
+    """Pair table of the block [i0, i1) with hull ``(kmax >= 0, j0, j1)`` (``_hull``).
+
+    Returns ``(c0, ncol, S, Wt, Dt, vn, vq)``: ``vn[j - j0] = V_j / h * norm`` and
+    ``vq = vn * qscale`` (the per-pair factors of ``_pair``), and the table documented
+    in ``pair_table`` for the bases [c0, i1), ``c0 = min(i0, j0)``.
+    """
+    c0 = min(i0, j0)
+    ncol = i1 - c0
+    nt = (kmax + 1) * ncol
+    m = j1 - j0
+    ntab = 3 if with_w else 2
+    buf = np.empty(ntab * nt + 2 * m)
+    S = buf[:nt]
+    Dt = buf[nt:2 * nt]
+    Wt = buf[2 * nt:ntab * nt]
+    vn = buf[ntab * nt:ntab * nt + m]
+    vq = buf[ntab * nt + m:]
+    uj0 = uint64(j0)
+    for jj in range(uint64(m)):
+        v = vol[uj0 + jj] / h * norm
+        vn[jj] = v
+        vq[jj] = v * qscale
+    pair_table(kid, x, h, qscale, c0, i1, kmax, S, Wt, Dt, with_w)
+    return c0, ncol, S, Wt, Dt, vn, vq
+
+
+@njit(inline="always")
+def _sweep(x, vol, f, h, kid, qscale, norm, lo, hi, i0, i1, kmax, j0, j1, pbase, acc,
+           accumulate, with_w):
+    """Call ``accumulate(acc, p, s, a, b, f_j, f_i)`` for every slot (i, j = i + d) of the
+    block [i0, i1) with hull ``(kmax, j0, j1)``, d ascending, p = pbase + i - i0; a, b
+    and f_j are zero where j is outside the window of i; ``a`` is computed only if
+    ``with_w``.
+    """
+    if kmax < 0:
+        return
+    c0, ncol, S, Wt, Dt, vn, vq = _block_tables(
+        x, vol, h, kid, qscale, norm, i0, i1, kmax, j0, j1, with_w)
+    for d in range(-kmax, kmax + 1):
+        ia = max(i0, j0 - d)
+        ib = min(i1, j1 - d)
+        if ib <= ia:
+            continue
+        sg = 1.0 if d >= 0 else -1.0  # s_ij = S for j >= i, -S for j < i (exact)
+        toff = uint64(abs(d) * ncol + min(d, 0) + ia - c0)
+        voff = uint64(ia + d - j0)
+        poff = uint64(pbase + ia - i0)
+        ui = uint64(ia)
+        uj = uint64(ia + d)
+        for t in range(uint64(ib - ia)):
+            i = ui + t
+            j = uj + t
+            inside = (lo[i] <= int64(j)) & (int64(j) < hi[i])
+            s = S[toff + t] * sg
+            dd = vq[voff + t] * Dt[toff + t]
+            if with_w:
+                a = vn[voff + t] * Wt[toff + t]
+            else:
+                a = 0.0
+            fv = f[j]  # loaded unconditionally: a masked load is slow
+            b = dd if s > 0.0 else -dd
+            a = a if inside else 0.0
+            b = b if inside else 0.0
+            fj = fv if inside else 0.0
+            accumulate(acc, poff + t, s, a, b, fj, f[i])
+
+
+@njit(inline="always")
+def _sweep_chunk(x, vol, f, h, kid, qscale, norm, lo, hi, c0, c1, acc, accumulate, with_w):
+    """Sweep the chunk [c0, c1): as one block, or in blocks where window extents vary."""
+    kmax, j0, j1, pairs = _hull(lo, hi, c0, c1)
+    if _worth(kmax, pairs, c1 - c0):
+        _sweep(x, vol, f, h, kid, qscale, norm, lo, hi, c0, c1, kmax, j0, j1, 0, acc,
+               accumulate, with_w)
+        return
+    i0 = c0
+    while i0 < c1:
+        i1 = _block_end(lo, hi, i0, c1)
+        kmax, j0, j1, pairs = _hull(lo, hi, i0, i1)
+        _sweep(x, vol, f, h, kid, qscale, norm, lo, hi, i0, i1, kmax, j0, j1, i0 - c0,
+               acc, accumulate, with_w)
+        i0 = i1
+
+
+@njit(inline="always")
+def _flag(few, singular, illcond):
+    """The first of FEW, SINGULAR, ILLCOND that holds, else OK; branch-free so that the
+    finish loops vectorise (an if/elif chain there makes LLVM predicate the stores)."""
+    fl = illcond * FLAG_ILLCOND
+    fl += singular * (FLAG_SINGULAR - fl)
+    fl += few * (FLAG_FEW - fl)
+    return fl
+
+
+@njit(inline="always")
+def _chunk(n, c):
+    i0 = c * _CHUNK
+    return i0, min(n, i0 + _CHUNK)
 
 
 # ---------------------------------------------------------------- baselines
 
 
-@njit(parallel=True, cache=True)
+@njit(inline="always")
+def _acc_sph(acc, p, s, a, b, fj, fi):
+    acc[p] += fj * b
+
+
+@njit(inline="always")
+def _acc_sph_diff(acc, p, s, a, b, fj, fi):
+    acc[p] += (fj - fi) * b
+
+
+@njit(inline="always")
+def _finish_plain(acc, c0, c1, h, grad, cond, flag):
+    for q in range(uint64(c1 - c0)):
+        i = uint64(c0) + q
+        grad[i] = acc[q] / h
+        cond[i] = np.nan
+        flag[i] = FLAG_OK
+
+
+@njit(parallel=True, cache=True, error_model="numpy")
 def sph_kernel(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag):
-    for i in prange(x.size):
-        g0 = 0.0
-        for j in range(lo[i], hi[i]):
-            s, a, b = _pair(x, vol, h, kid, qscale, norm, i, j)
-            g0 += f[j] * b
-        grad[i] = g0 / h
-        cond[i] = np.nan
-        flag[i] = FLAG_OK
+    n = x.size
+    for c in prange((n + _CHUNK - 1) // _CHUNK):
+        c0, c1 = _chunk(n, c)
+        acc = np.zeros(_ROW)
+        _sweep_chunk(x, vol, f, h, kid, qscale, norm, lo, hi, c0, c1, acc, _acc_sph, False)
+        _finish_plain(acc, c0, c1, h, grad, cond, flag)
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True, cache=True, error_model="numpy")
 def sph_diff_kernel(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag):
-    for i in prange(x.size):
-        g0 = 0.0
-        fi = f[i]
-        for j in range(lo[i], hi[i]):
-            s, a, b = _pair(x, vol, h, kid, qscale, norm, i, j)
-            g0 += (f[j] - fi) * b
-        grad[i] = g0 / h
-        cond[i] = np.nan
-        flag[i] = FLAG_OK
+    n = x.size
+    for c in prange((n + _CHUNK - 1) // _CHUNK):
+        c0, c1 = _chunk(n, c)
+        acc = np.zeros(_ROW)
+        _sweep_chunk(x, vol, f, h, kid, qscale, norm, lo, hi, c0, c1, acc, _acc_sph_diff,
+                     False)
+        _finish_plain(acc, c0, c1, h, grad, cond, flag)
 
 
 # ---------------------------------------------------- scalar first-order fixes
 
 
-@njit(parallel=True, cache=True)
+@njit(inline="always")
+def _acc_kgc(acc, p, s, a, b, fj, fi):
+    acc[p] += s * b
+    acc[p + _R[1]] += (fj - fi) * b
+
+
+@njit(parallel=True, cache=True, error_model="numpy")
 def kgc_kernel(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag):
     """Eqs 4-6: L_i = (sum V (x_j - x_i) dW)^-1, grad = L sum V (f_j - f_i) dW."""
-    for i in prange(x.size):
-        d1 = 0.0
-        g0 = 0.0
-        fi = f[i]
-        for j in range(lo[i], hi[i]):
-            s, a, b = _pair(x, vol, h, kid, qscale, norm, i, j)
-            d1 += s * b
-            g0 += (f[j] - fi) * b
-        big_a = -d1  # sum V (x_j - x_i) dW/dx_i, continuum value 1
-        c = 1.0 / abs(big_a) if big_a != 0.0 else np.inf
-        cond[i] = c
-        if _few(lo, hi, i, 2):
-            flag[i] = FLAG_FEW
-        elif big_a == 0.0:
-            flag[i] = FLAG_SINGULAR
-        elif c > cond_limit:
-            flag[i] = FLAG_ILLCOND
-        else:
-            flag[i] = FLAG_OK
-        grad[i] = g0 / (big_a * h) if flag[i] == FLAG_OK else np.nan
+    n = x.size
+    for c in prange((n + _CHUNK - 1) // _CHUNK):
+        c0, c1 = _chunk(n, c)
+        acc = np.zeros(2 * _ROW)
+        _sweep_chunk(x, vol, f, h, kid, qscale, norm, lo, hi, c0, c1, acc, _acc_kgc, False)
+        for q in range(uint64(c1 - c0)):
+            i = uint64(c0) + q
+            d1 = acc[q]
+            g0 = acc[q + _R[1]]
+            big_a = -d1  # sum V (x_j - x_i) dW/dx_i, continuum value 1
+            ci = 1.0 / abs(big_a) if big_a != 0.0 else np.inf
+            fl = _flag(_few(lo, hi, i, 2), big_a == 0.0, ci > cond_limit)
+            cond[i] = ci
+            flag[i] = fl
+            grad[i] = g0 / (big_a * h) if fl == FLAG_OK else np.nan
 
 
-@njit(parallel=True, cache=True)
+@njit(inline="always")
+def _acc_cgck(acc, p, s, a, b, fj, fi):
+    acc[p] += a
+    acc[p + _R[1]] += a * s
+    acc[p + _R[2]] += b
+    acc[p + _R[3]] += b * s
+    acc[p + _R[4]] += fj * a
+    acc[p + _R[5]] += fj * b
+
+
+@njit(parallel=True, cache=True, error_model="numpy")
 def cgck_kernel(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag):
     """Eqs 7-12: L-corrected gradient of the Shepard kernel, summing f_j (eq. 12)."""
-    for i in prange(x.size):
-        m0 = 0.0
-        m1 = 0.0
-        d0 = 0.0
-        d1 = 0.0
-        f0 = 0.0
-        g0 = 0.0
-        for j in range(lo[i], hi[i]):
-            s, a, b = _pair(x, vol, h, kid, qscale, norm, i, j)
-            fj = f[j]
-            m0 += a
-            m1 += a * s
-            d0 += b
-            d1 += b * s
-            f0 += fj * a
-            g0 += fj * b
-        # h V_j grad W0_j = (b_j - a_j gamma) / m0 with gamma = d0 / m0 (eqs 8-9)
-        gam = d0 / m0
-        big_a = (-d1 + m1 * gam) / m0  # eq. 11, sum V (x_j - x_i) grad W0_j
-        c = 1.0 / abs(big_a) if big_a != 0.0 else np.inf
-        c = max(c, 1.0 / m0)
-        cond[i] = c
-        if _few(lo, hi, i, 2):
-            flag[i] = FLAG_FEW
-        elif big_a == 0.0 or not m0 > 0.0:
-            flag[i] = FLAG_SINGULAR
-        elif c > cond_limit:
-            flag[i] = FLAG_ILLCOND
-        else:
-            flag[i] = FLAG_OK
-        if flag[i] == FLAG_OK:
-            grad[i] = (g0 - f0 * gam) / (m0 * big_a * h)
-        else:
-            grad[i] = np.nan
+    n = x.size
+    for c in prange((n + _CHUNK - 1) // _CHUNK):
+        c0, c1 = _chunk(n, c)
+        acc = np.zeros(6 * _ROW)
+        _sweep_chunk(x, vol, f, h, kid, qscale, norm, lo, hi, c0, c1, acc, _acc_cgck, True)
+        for q in range(uint64(c1 - c0)):
+            i = uint64(c0) + q
+            m0 = acc[q]
+            m1 = acc[q + _R[1]]
+            d0 = acc[q + _R[2]]
+            d1 = acc[q + _R[3]]
+            f0 = acc[q + _R[4]]
+            g0 = acc[q + _R[5]]
+            # h V_j grad W0_j = (b_j - a_j gamma) / m0 with gamma = d0 / m0 (eqs 8-9)
+            gam = d0 / m0
+            big_a = (-d1 + m1 * gam) / m0  # eq. 11, sum V (x_j - x_i) grad W0_j
+            ci = 1.0 / abs(big_a) if big_a != 0.0 else np.inf
+            ci = max(ci, 1.0 / m0)
+            fl = _flag(_few(lo, hi, i, 2), (big_a == 0.0) | (not m0 > 0.0), ci > cond_limit)
+            cond[i] = ci
+            flag[i] = fl
+            grad[i] = (g0 - f0 * gam) / (m0 * big_a * h) if fl == FLAG_OK else np.nan
 
 
 # ------------------------------------------- reproducing kernels, closed forms
 
 
-@njit(parallel=True, cache=True)
+@njit(inline="always")
+def _acc_rk1(acc, p, s, a, b, fj, fi):
+    as_ = a * s
+    bs = b * s
+    acc[p] += a
+    acc[p + _R[1]] += as_
+    acc[p + _R[2]] += as_ * s
+    acc[p + _R[3]] += b
+    acc[p + _R[4]] += bs
+    acc[p + _R[5]] += bs * s
+    acc[p + _R[6]] += fj * a
+    acc[p + _R[7]] += fj * as_
+    acc[p + _R[8]] += fj * b
+    acc[p + _R[9]] += fj * bs
+
+
+@njit(parallel=True, cache=True, error_model="numpy")
 def rk1_kernel(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag):
     """Eqs 13-15, W1 = alpha (1 + beta s) W, differentiated with the full chain rule."""
-    for i in prange(x.size):
-        m0 = 0.0
-        m1 = 0.0
-        m2 = 0.0
-        d0 = 0.0
-        d1 = 0.0
-        d2 = 0.0
-        f0 = 0.0
-        f1 = 0.0
-        g0 = 0.0
-        g1 = 0.0
-        for j in range(lo[i], hi[i]):
-            s, a, b = _pair(x, vol, h, kid, qscale, norm, i, j)
-            fj = f[j]
-            as_ = a * s
-            bs = b * s
-            m0 += a
-            m1 += as_
-            m2 += as_ * s
-            d0 += b
-            d1 += bs
-            d2 += bs * s
-            f0 += fj * a
-            f1 += fj * as_
-            g0 += fj * b
-            g1 += fj * bs
-        det = m0 * m2 - m1 * m1
-        nrm = max(abs(m0) + abs(m1), abs(m1) + abs(m2))
-        c = nrm * nrm / det if det > 0.0 else np.inf
-        cond[i] = c
-        if _few(lo, hi, i, 2):
-            flag[i] = FLAG_FEW
-        elif not det > 0.0:
-            flag[i] = FLAG_SINGULAR
-        elif c > cond_limit:
-            flag[i] = FLAG_ILLCOND
-        else:
-            flag[i] = FLAG_OK
-        if flag[i] != FLAG_OK:
-            grad[i] = np.nan
-            continue
-        # T_k = h dM_k/dx = k M_{k-1} + D_k
-        t0 = d0
-        t1 = m0 + d1
-        t2 = 2.0 * m1 + d2
-        beta = -m1 / m2                      # eq. 14a in s
-        alpha = 1.0 / (m0 + beta * m1)       # eq. 14b
-        dbeta = -(t1 + beta * t2) / m2
-        dalpha = -alpha * alpha * (t0 + dbeta * m1 + beta * t1)
-        hg = (alpha * (g0 + beta * g1) + dalpha * (f0 + beta * f1)
-              + alpha * dbeta * f1 + alpha * beta * f0)
-        grad[i] = hg / h
+    n = x.size
+    for c in prange((n + _CHUNK - 1) // _CHUNK):
+        c0, c1 = _chunk(n, c)
+        acc = np.zeros(10 * _ROW)
+        _sweep_chunk(x, vol, f, h, kid, qscale, norm, lo, hi, c0, c1, acc, _acc_rk1, True)
+        for q in range(uint64(c1 - c0)):
+            i = uint64(c0) + q
+            m0 = acc[q]
+            m1 = acc[q + _R[1]]
+            m2 = acc[q + _R[2]]
+            d0 = acc[q + _R[3]]
+            d1 = acc[q + _R[4]]
+            d2 = acc[q + _R[5]]
+            f0 = acc[q + _R[6]]
+            f1 = acc[q + _R[7]]
+            g0 = acc[q + _R[8]]
+            g1 = acc[q + _R[9]]
+            det = m0 * m2 - m1 * m1
+            nrm = max(abs(m0) + abs(m1), abs(m1) + abs(m2))
+            ci = nrm * nrm / det if det > 0.0 else np.inf
+            fl = _flag(_few(lo, hi, i, 2), not det > 0.0, ci > cond_limit)
+            # T_k = h dM_k/dx = k M_{k-1} + D_k
+            t0 = d0
+            t1 = m0 + d1
+            t2 = 2.0 * m1 + d2
+            beta = -m1 / m2                      # eq. 14a in s
+            alpha = 1.0 / (m0 + beta * m1)       # eq. 14b
+            dbeta = -(t1 + beta * t2) / m2
+            dalpha = -alpha * alpha * (t0 + dbeta * m1 + beta * t1)
+            hg = (alpha * (g0 + beta * g1) + dalpha * (f0 + beta * f1)
+                  + alpha * dbeta * f1 + alpha * beta * f0)
+            cond[i] = ci
+            flag[i] = fl
+            grad[i] = hg / h if fl == FLAG_OK else np.nan
 
 
-@njit
+@njit(inline="always")
 def _cond1_sym3(m0, m1, m2, m3, m4):
-    """1-norm condition number of the Hankel matrix [[m0,m1,m2],[m1,m2,m3],[m2,m3,m4]]."""
+    """1-norm condition number of the Hankel matrix [[m0,m1,m2],[m1,m2,m3],[m2,m3,m4]].
+
+    Returns ``(cond, det)``, cond = inf unless det > 0 (computed branch-free).
+    """
     c00 = m2 * m4 - m3 * m3
     c01 = -(m1 * m4 - m3 * m2)
     c02 = m1 * m3 - m2 * m2
@@ -231,93 +418,89 @@ def _cond1_sym3(m0, m1, m2, m3, m4):
     c12 = -(m0 * m3 - m1 * m2)
     c22 = m0 * m2 - m1 * m1
     det = m0 * c00 + m1 * c01 + m2 * c02
-    if not det > 0.0:
-        return np.inf, det
     n_m = max(abs(m0) + abs(m1) + abs(m2), abs(m1) + abs(m2) + abs(m3),
               abs(m2) + abs(m3) + abs(m4))
     n_inv = max(abs(c00) + abs(c01) + abs(c02), abs(c01) + abs(c11) + abs(c12),
                 abs(c02) + abs(c12) + abs(c22)) / det
-    return n_m * n_inv, det
+    return (n_m * n_inv if det > 0.0 else np.inf), det
 
 
-@njit(parallel=True, cache=True)
+@njit(inline="always")
+def _acc_rk2(acc, p, s, a, b, fj, fi):
+    s2 = s * s
+    a1 = a * s
+    a2 = a * s2
+    b1 = b * s
+    b2 = b * s2
+    acc[p] += a
+    acc[p + _R[1]] += a1
+    acc[p + _R[2]] += a2
+    acc[p + _R[3]] += a2 * s
+    acc[p + _R[4]] += a2 * s2
+    acc[p + _R[5]] += b
+    acc[p + _R[6]] += b1
+    acc[p + _R[7]] += b2
+    acc[p + _R[8]] += b2 * s
+    acc[p + _R[9]] += b2 * s2
+    acc[p + _R[10]] += fj * a
+    acc[p + _R[11]] += fj * a1
+    acc[p + _R[12]] += fj * a2
+    acc[p + _R[13]] += fj * b
+    acc[p + _R[14]] += fj * b1
+    acc[p + _R[15]] += fj * b2
+
+
+@njit(parallel=True, cache=True, error_model="numpy")
 def rk2_kernel(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag):
     """Eqs 16-19 with the errata of NOTES.md: W2 = alpha' (1 + beta' s + gamma' s^2) W."""
-    for i in prange(x.size):
-        m0 = 0.0
-        m1 = 0.0
-        m2 = 0.0
-        m3 = 0.0
-        m4 = 0.0
-        d0 = 0.0
-        d1 = 0.0
-        d2 = 0.0
-        d3 = 0.0
-        d4 = 0.0
-        f0 = 0.0
-        f1 = 0.0
-        f2 = 0.0
-        g0 = 0.0
-        g1 = 0.0
-        g2 = 0.0
-        for j in range(lo[i], hi[i]):
-            s, a, b = _pair(x, vol, h, kid, qscale, norm, i, j)
-            fj = f[j]
-            s2 = s * s
-            a1 = a * s
-            a2 = a * s2
-            b1 = b * s
-            b2 = b * s2
-            m0 += a
-            m1 += a1
-            m2 += a2
-            m3 += a2 * s
-            m4 += a2 * s2
-            d0 += b
-            d1 += b1
-            d2 += b2
-            d3 += b2 * s
-            d4 += b2 * s2
-            f0 += fj * a
-            f1 += fj * a1
-            f2 += fj * a2
-            g0 += fj * b
-            g1 += fj * b1
-            g2 += fj * b2
-        c, det = _cond1_sym3(m0, m1, m2, m3, m4)
-        cond[i] = c
-        if _few(lo, hi, i, 3):
-            flag[i] = FLAG_FEW
-        elif not det > 0.0:
-            flag[i] = FLAG_SINGULAR
-        elif c > cond_limit:
-            flag[i] = FLAG_ILLCOND
-        else:
-            flag[i] = FLAG_OK
-        if flag[i] != FLAG_OK:
-            grad[i] = np.nan
-            continue
-        t0 = d0
-        t1 = m0 + d1
-        t2 = 2.0 * m1 + d2
-        t3 = 3.0 * m2 + d3
-        t4 = 4.0 * m3 + d4
-        # eq. 17a multiplied through by M2/M2: gamma' = (M2^2 - M1 M3) / (M3^2 - M2 M4)
-        num = m2 * m2 - m1 * m3
-        den = m3 * m3 - m2 * m4
-        gam = num / den
-        dnum = 2.0 * m2 * t2 - t1 * m3 - m1 * t3
-        dden = 2.0 * m3 * t3 - t2 * m4 - m2 * t4
-        dgam = (dnum * den - num * dden) / (den * den)
-        beta = -(m1 + gam * m3) / m2                        # eq. 17b
-        dbeta = -(t1 + dgam * m3 + gam * t3 + beta * t2) / m2
-        alpha = 1.0 / (m0 + beta * m1 + gam * m2)           # eq. 17c with beta'
-        dalpha = -alpha * alpha * (t0 + dbeta * m1 + beta * t1 + dgam * m2 + gam * t2)
-        hg = (alpha * (g0 + beta * g1 + gam * g2)
-              + dalpha * (f0 + beta * f1 + gam * f2)
-              + alpha * (dbeta * f1 + dgam * f2)
-              + alpha * (beta * f0 + 2.0 * gam * f1))
-        grad[i] = hg / h
+    n = x.size
+    for c in prange((n + _CHUNK - 1) // _CHUNK):
+        c0, c1 = _chunk(n, c)
+        acc = np.zeros(16 * _ROW)
+        _sweep_chunk(x, vol, f, h, kid, qscale, norm, lo, hi, c0, c1, acc, _acc_rk2, True)
+        for q in range(uint64(c1 - c0)):
+            i = uint64(c0) + q
+            m0 = acc[q]
+            m1 = acc[q + _R[1]]
+            m2 = acc[q + _R[2]]
+            m3 = acc[q + _R[3]]
+            m4 = acc[q + _R[4]]
+            d0 = acc[q + _R[5]]
+            d1 = acc[q + _R[6]]
+            d2 = acc[q + _R[7]]
+            d3 = acc[q + _R[8]]
+            d4 = acc[q + _R[9]]
+            f0 = acc[q + _R[10]]
+            f1 = acc[q + _R[11]]
+            f2 = acc[q + _R[12]]
+            g0 = acc[q + _R[13]]
+            g1 = acc[q + _R[14]]
+            g2 = acc[q + _R[15]]
+            ci, det = _cond1_sym3(m0, m1, m2, m3, m4)
+            fl = _flag(_few(lo, hi, i, 3), not det > 0.0, ci > cond_limit)
+            t0 = d0
+            t1 = m0 + d1
+            t2 = 2.0 * m1 + d2
+            t3 = 3.0 * m2 + d3
+            t4 = 4.0 * m3 + d4
+            # eq. 17a multiplied through by M2/M2: gamma' = (M2^2 - M1 M3) / (M3^2 - M2 M4)
+            num = m2 * m2 - m1 * m3
+            den = m3 * m3 - m2 * m4
+            gam = num / den
+            dnum = 2.0 * m2 * t2 - t1 * m3 - m1 * t3
+            dden = 2.0 * m3 * t3 - t2 * m4 - m2 * t4
+            dgam = (dnum * den - num * dden) / (den * den)
+            beta = -(m1 + gam * m3) / m2                        # eq. 17b
+            dbeta = -(t1 + dgam * m3 + gam * t3 + beta * t2) / m2
+            alpha = 1.0 / (m0 + beta * m1 + gam * m2)           # eq. 17c with beta'
+            dalpha = -alpha * alpha * (t0 + dbeta * m1 + beta * t1 + dgam * m2 + gam * t2)
+            hg = (alpha * (g0 + beta * g1 + gam * g2)
+                  + dalpha * (f0 + beta * f1 + gam * f2)
+                  + alpha * (dbeta * f1 + dgam * f2)
+                  + alpha * (beta * f0 + 2.0 * gam * f1))
+            cond[i] = ci
+            flag[i] = fl
+            grad[i] = hg / h if fl == FLAG_OK else np.nan
 
 
 # ------------------------------------- reproducing kernels of any order p, solved
@@ -354,7 +537,7 @@ def _cholesky_inverse(mat, lower, inv, n):
     return True
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True, cache=True, error_model="numpy")
 def rkp_kernel(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag):
     """Reproducing kernel of order p: W~ = W sum_k c_k s^k with sum V s^m W~ = delta_m0.
 
@@ -364,32 +547,92 @@ def rkp_kernel(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad,
     n = x.size
     p = order
     nb = p + 1
-    nchunks = (n + _CHUNK - 1) // _CHUNK
-    for chunk in prange(nchunks):
-        mom = np.empty(2 * p + 1)
-        dmom = np.empty(2 * p + 1)
+    nm = 2 * p + 1
+    # accumulator rows (stride _ROW): M_k at k, D_k at nm + k, F_k at 2 nm + k, G_k at 2 nm + nb + k
+    nrow = 2 * nm + 2 * nb
+    for chunk in prange((n + _CHUNK - 1) // _CHUNK):
+        c0, c1 = _chunk(n, chunk)
+        acc = np.zeros(nrow * _ROW)
+        tmp = np.empty(6 * _ROW)  # one row of slot values each, padded like acc
+        ts = tmp[:_CHUNK]
+        ta = tmp[_ROW:_ROW + _CHUNK]
+        tb = tmp[2 * _ROW:2 * _ROW + _CHUNK]
+        tfa = tmp[3 * _ROW:3 * _ROW + _CHUNK]
+        tfb = tmp[4 * _ROW:4 * _ROW + _CHUNK]
+        pw = tmp[5 * _ROW:5 * _ROW + _CHUNK]
+        kmax, j0, j1, pairs = _hull(lo, hi, c0, c1)
+        whole = _worth(kmax, pairs, c1 - c0)
+        i0 = c0
+        while i0 < c1:
+            i1 = c1 if whole else _block_end(lo, hi, i0, c1)
+            if not whole:
+                kmax, j0, j1, pairs = _hull(lo, hi, i0, i1)
+            if kmax < 0:
+                i0 = i1
+                continue
+            t0, ncol, S, Wt, Dt, vn, vq = _block_tables(
+                x, vol, h, kid, qscale, norm, i0, i1, kmax, j0, j1, True)
+            for d in range(-kmax, kmax + 1):
+                ia = max(i0, j0 - d)
+                ib = min(i1, j1 - d)
+                if ib <= ia:
+                    continue
+                sg = 1.0 if d >= 0 else -1.0
+                toff = uint64(abs(d) * ncol + min(d, 0) + ia - t0)
+                voff = uint64(ia + d - j0)
+                ui = uint64(ia)
+                uj = uint64(ia + d)
+                cnt = uint64(ib - ia)
+                for t in range(cnt):
+                    i = ui + t
+                    j = uj + t
+                    inside = (lo[i] <= int64(j)) & (int64(j) < hi[i])
+                    sv = S[toff + t] * sg
+                    dd = vq[voff + t] * Dt[toff + t]
+                    a = vn[voff + t] * Wt[toff + t]
+                    fv = f[j]
+                    b = dd if sv > 0.0 else -dd
+                    a = a if inside else 0.0
+                    b = b if inside else 0.0
+                    fj = fv if inside else 0.0
+                    ts[t] = sv
+                    ta[t] = a
+                    tb[t] = b
+                    tfa[t] = fj * a
+                    tfb[t] = fj * b
+                    pw[t] = 1.0
+                poff = uint64(ia - c0)
+                for k in range(nm):
+                    rm = uint64(k) * _ROWU + poff
+                    rd = uint64(nm + k) * _ROWU + poff
+                    for t in range(cnt):
+                        acc[rm + t] += ta[t] * pw[t]
+                        acc[rd + t] += tb[t] * pw[t]
+                    if k < nb:
+                        rf = uint64(2 * nm + k) * _ROWU + poff
+                        rg = uint64(2 * nm + nb + k) * _ROWU + poff
+                        for t in range(cnt):
+                            acc[rf + t] += tfa[t] * pw[t]
+                            acc[rg + t] += tfb[t] * pw[t]
+                    for t in range(cnt):
+                        pw[t] *= ts[t]
+            i0 = i1
+        mom = np.empty(nm)
+        dmom = np.empty(nm)
         fm = np.empty(nb)
         gm = np.empty(nb)
         mat = np.empty((nb, nb))
         lower = np.zeros((nb, nb))
         inv = np.empty((nb, nb))
         tc = np.empty(nb)
-        for i in range(chunk * _CHUNK, min(n, (chunk + 1) * _CHUNK)):
-            mom[:] = 0.0
-            dmom[:] = 0.0
-            fm[:] = 0.0
-            gm[:] = 0.0
-            for j in range(lo[i], hi[i]):
-                s, a, b = _pair(x, vol, h, kid, qscale, norm, i, j)
-                fj = f[j]
-                pw = 1.0
-                for k in range(2 * p + 1):
-                    mom[k] += a * pw
-                    dmom[k] += b * pw
-                    if k < nb:
-                        fm[k] += fj * a * pw
-                        gm[k] += fj * b * pw
-                    pw *= s
+        for i in range(c0, c1):
+            q = i - c0
+            for k in range(nm):
+                mom[k] = acc[k * _ROW + q]
+                dmom[k] = acc[(nm + k) * _ROW + q]
+            for k in range(nb):
+                fm[k] = acc[(2 * nm + k) * _ROW + q]
+                gm[k] = acc[(2 * nm + nb + k) * _ROW + q]
             nrm = 0.0
             for r in range(nb):
                 rowsum = 0.0
@@ -421,12 +664,12 @@ def rkp_kernel(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad,
                 continue
             # c = inv[:, 0]; tc = T c
             for r in range(nb):
-                acc = 0.0
+                accum = 0.0
                 for c in range(nb):
                     k = r + c
                     t = dmom[k] + (k * mom[k - 1] if k > 0 else 0.0)
-                    acc += t * inv[c, 0]
-                tc[r] = acc
+                    accum += t * inv[c, 0]
+                tc[r] = accum
             hg = 0.0
             for k in range(nb):
                 ck = inv[k, 0]
