@@ -93,7 +93,7 @@ def _few(lo, hi, i, need):
 # ------------------------------------------------------------- the pair sweep
 
 
-@njit(inline="always")
+@njit(cache=True, error_model="numpy")
 def _hull(lo, hi, i0, i1):
     """``(K, j0, j1, pairs)`` of the block [i0, i1): the largest |j - i| over its windows,
     the hull [j0, j1) of the non-empty windows and their number of pairs; ``K = -1`` if
@@ -113,13 +113,13 @@ def _hull(lo, hi, i0, i1):
     return kmax, j0, j1, pairs
 
 
-@njit(inline="always")
+@njit(cache=True, error_model="numpy")
 def _worth(kmax, pairs, count):
     """Whether sweeping the 2K + 1 offsets of ``count`` particles costs < 3x their pairs."""
     return (2 * kmax + 1) * count <= 3 * pairs + 64
 
 
-@njit(inline="always")
+@njit(cache=True, error_model="numpy")
 def _block_end(lo, hi, i0, c1):
     """End of the block that starts at i0: grow it while ``_worth`` holds."""
     kmax = 0
@@ -136,7 +136,7 @@ def _block_end(lo, hi, i0, c1):
     return i
 
 
-@njit(inline="always")
+@njit(cache=True, error_model="numpy")
 def _block_tables(x, vol, h, kid, qscale, norm, i0, i1, kmax, j0, j1, with_w):
     """Pair table of the block [i0, i1) with hull ``(kmax >= 0, j0, j1)`` (``_hull``).
 
@@ -209,14 +209,14 @@ def _sweep(x, vol, f, h, kid, qscale, norm, lo, hi, i0, i1, kmax, j0, j1, pbase,
 def _sweep_chunk(x, vol, f, h, kid, qscale, norm, lo, hi, c0, c1, acc, accumulate, with_w):
     """Sweep the chunk [c0, c1): as one block, or in blocks where window extents vary."""
     kmax, j0, j1, pairs = _hull(lo, hi, c0, c1)
-    if _worth(kmax, pairs, c1 - c0):
-        _sweep(x, vol, f, h, kid, qscale, norm, lo, hi, c0, c1, kmax, j0, j1, 0, acc,
-               accumulate, with_w)
-        return
+    whole = _worth(kmax, pairs, c1 - c0)
     i0 = c0
     while i0 < c1:
-        i1 = _block_end(lo, hi, i0, c1)
-        kmax, j0, j1, pairs = _hull(lo, hi, i0, i1)
+        if whole:
+            i1 = c1
+        else:
+            i1 = _block_end(lo, hi, i0, c1)
+            kmax, j0, j1, pairs = _hull(lo, hi, i0, i1)
         _sweep(x, vol, f, h, kid, qscale, norm, lo, hi, i0, i1, kmax, j0, j1, i0 - c0,
                acc, accumulate, with_w)
         i0 = i1
@@ -232,7 +232,7 @@ def _flag(few, singular, illcond):
     return fl
 
 
-@njit(inline="always")
+@njit(cache=True, error_model="numpy")
 def _chunk(n, c):
     i0 = c * _CHUNK
     return i0, min(n, i0 + _CHUNK)
@@ -251,7 +251,7 @@ def _acc_sph_diff(acc, p, s, a, b, fj, fi):
     acc[p] += (fj - fi) * b
 
 
-@njit(inline="always")
+@njit(cache=True, error_model="numpy")
 def _finish_plain(acc, c0, c1, h, grad, cond, flag):
     for q in range(uint64(c1 - c0)):
         i = uint64(c0) + q
@@ -260,14 +260,30 @@ def _finish_plain(acc, c0, c1, h, grad, cond, flag):
         flag[i] = FLAG_OK
 
 
+@njit(cache=True, error_model="numpy")
+def _sph_chunk(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag,
+               c0, c1):
+    acc = np.zeros(_ROW)
+    _sweep_chunk(x, vol, f, h, kid, qscale, norm, lo, hi, c0, c1, acc, _acc_sph, False)
+    _finish_plain(acc, c0, c1, h, grad, cond, flag)
+
+
 @njit(parallel=True, cache=True, error_model="numpy")
 def sph_kernel(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag):
     n = x.size
     for c in prange((n + _CHUNK - 1) // _CHUNK):
         c0, c1 = _chunk(n, c)
-        acc = np.zeros(_ROW)
-        _sweep_chunk(x, vol, f, h, kid, qscale, norm, lo, hi, c0, c1, acc, _acc_sph, False)
-        _finish_plain(acc, c0, c1, h, grad, cond, flag)
+        _sph_chunk(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag,
+                   c0, c1)
+
+
+@njit(cache=True, error_model="numpy")
+def _sph_diff_chunk(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag,
+                    c0, c1):
+    acc = np.zeros(_ROW)
+    _sweep_chunk(x, vol, f, h, kid, qscale, norm, lo, hi, c0, c1, acc, _acc_sph_diff,
+                 False)
+    _finish_plain(acc, c0, c1, h, grad, cond, flag)
 
 
 @njit(parallel=True, cache=True, error_model="numpy")
@@ -275,10 +291,8 @@ def sph_diff_kernel(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, 
     n = x.size
     for c in prange((n + _CHUNK - 1) // _CHUNK):
         c0, c1 = _chunk(n, c)
-        acc = np.zeros(_ROW)
-        _sweep_chunk(x, vol, f, h, kid, qscale, norm, lo, hi, c0, c1, acc, _acc_sph_diff,
-                     False)
-        _finish_plain(acc, c0, c1, h, grad, cond, flag)
+        _sph_diff_chunk(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag,
+                        c0, c1)
 
 
 # ---------------------------------------------------- scalar first-order fixes
@@ -290,24 +304,31 @@ def _acc_kgc(acc, p, s, a, b, fj, fi):
     acc[p + _R[1]] += (fj - fi) * b
 
 
+@njit(cache=True, error_model="numpy")
+def _kgc_chunk(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag,
+               c0, c1):
+    acc = np.zeros(2 * _ROW)
+    _sweep_chunk(x, vol, f, h, kid, qscale, norm, lo, hi, c0, c1, acc, _acc_kgc, False)
+    for q in range(uint64(c1 - c0)):
+        i = uint64(c0) + q
+        d1 = acc[q]
+        g0 = acc[q + _R[1]]
+        big_a = -d1  # sum V (x_j - x_i) dW/dx_i, continuum value 1
+        ci = 1.0 / abs(big_a) if big_a != 0.0 else np.inf
+        fl = _flag(_few(lo, hi, i, 2), big_a == 0.0, ci > cond_limit)
+        cond[i] = ci
+        flag[i] = fl
+        grad[i] = g0 / (big_a * h) if fl == FLAG_OK else np.nan
+
+
 @njit(parallel=True, cache=True, error_model="numpy")
 def kgc_kernel(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag):
     """Eqs 4-6: L_i = (sum V (x_j - x_i) dW)^-1, grad = L sum V (f_j - f_i) dW."""
     n = x.size
     for c in prange((n + _CHUNK - 1) // _CHUNK):
         c0, c1 = _chunk(n, c)
-        acc = np.zeros(2 * _ROW)
-        _sweep_chunk(x, vol, f, h, kid, qscale, norm, lo, hi, c0, c1, acc, _acc_kgc, False)
-        for q in range(uint64(c1 - c0)):
-            i = uint64(c0) + q
-            d1 = acc[q]
-            g0 = acc[q + _R[1]]
-            big_a = -d1  # sum V (x_j - x_i) dW/dx_i, continuum value 1
-            ci = 1.0 / abs(big_a) if big_a != 0.0 else np.inf
-            fl = _flag(_few(lo, hi, i, 2), big_a == 0.0, ci > cond_limit)
-            cond[i] = ci
-            flag[i] = fl
-            grad[i] = g0 / (big_a * h) if fl == FLAG_OK else np.nan
+        _kgc_chunk(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag,
+                   c0, c1)
 
 
 @njit(inline="always")
@@ -320,31 +341,38 @@ def _acc_cgck(acc, p, s, a, b, fj, fi):
     acc[p + _R[5]] += fj * b
 
 
+@njit(cache=True, error_model="numpy")
+def _cgck_chunk(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag,
+                c0, c1):
+    acc = np.zeros(6 * _ROW)
+    _sweep_chunk(x, vol, f, h, kid, qscale, norm, lo, hi, c0, c1, acc, _acc_cgck, True)
+    for q in range(uint64(c1 - c0)):
+        i = uint64(c0) + q
+        m0 = acc[q]
+        m1 = acc[q + _R[1]]
+        d0 = acc[q + _R[2]]
+        d1 = acc[q + _R[3]]
+        f0 = acc[q + _R[4]]
+        g0 = acc[q + _R[5]]
+        # h V_j grad W0_j = (b_j - a_j gamma) / m0 with gamma = d0 / m0 (eqs 8-9)
+        gam = d0 / m0
+        big_a = (-d1 + m1 * gam) / m0  # eq. 11, sum V (x_j - x_i) grad W0_j
+        ci = 1.0 / abs(big_a) if big_a != 0.0 else np.inf
+        ci = max(ci, 1.0 / m0)
+        fl = _flag(_few(lo, hi, i, 2), (big_a == 0.0) | (not m0 > 0.0), ci > cond_limit)
+        cond[i] = ci
+        flag[i] = fl
+        grad[i] = (g0 - f0 * gam) / (m0 * big_a * h) if fl == FLAG_OK else np.nan
+
+
 @njit(parallel=True, cache=True, error_model="numpy")
 def cgck_kernel(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag):
     """Eqs 7-12: L-corrected gradient of the Shepard kernel, summing f_j (eq. 12)."""
     n = x.size
     for c in prange((n + _CHUNK - 1) // _CHUNK):
         c0, c1 = _chunk(n, c)
-        acc = np.zeros(6 * _ROW)
-        _sweep_chunk(x, vol, f, h, kid, qscale, norm, lo, hi, c0, c1, acc, _acc_cgck, True)
-        for q in range(uint64(c1 - c0)):
-            i = uint64(c0) + q
-            m0 = acc[q]
-            m1 = acc[q + _R[1]]
-            d0 = acc[q + _R[2]]
-            d1 = acc[q + _R[3]]
-            f0 = acc[q + _R[4]]
-            g0 = acc[q + _R[5]]
-            # h V_j grad W0_j = (b_j - a_j gamma) / m0 with gamma = d0 / m0 (eqs 8-9)
-            gam = d0 / m0
-            big_a = (-d1 + m1 * gam) / m0  # eq. 11, sum V (x_j - x_i) grad W0_j
-            ci = 1.0 / abs(big_a) if big_a != 0.0 else np.inf
-            ci = max(ci, 1.0 / m0)
-            fl = _flag(_few(lo, hi, i, 2), (big_a == 0.0) | (not m0 > 0.0), ci > cond_limit)
-            cond[i] = ci
-            flag[i] = fl
-            grad[i] = (g0 - f0 * gam) / (m0 * big_a * h) if fl == FLAG_OK else np.nan
+        _cgck_chunk(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag,
+                    c0, c1)
 
 
 # ------------------------------------------- reproducing kernels, closed forms
@@ -366,43 +394,50 @@ def _acc_rk1(acc, p, s, a, b, fj, fi):
     acc[p + _R[9]] += fj * bs
 
 
+@njit(cache=True, error_model="numpy")
+def _rk1_chunk(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag,
+               c0, c1):
+    acc = np.zeros(10 * _ROW)
+    _sweep_chunk(x, vol, f, h, kid, qscale, norm, lo, hi, c0, c1, acc, _acc_rk1, True)
+    for q in range(uint64(c1 - c0)):
+        i = uint64(c0) + q
+        m0 = acc[q]
+        m1 = acc[q + _R[1]]
+        m2 = acc[q + _R[2]]
+        d0 = acc[q + _R[3]]
+        d1 = acc[q + _R[4]]
+        d2 = acc[q + _R[5]]
+        f0 = acc[q + _R[6]]
+        f1 = acc[q + _R[7]]
+        g0 = acc[q + _R[8]]
+        g1 = acc[q + _R[9]]
+        det = m0 * m2 - m1 * m1
+        nrm = max(abs(m0) + abs(m1), abs(m1) + abs(m2))
+        ci = nrm * nrm / det if det > 0.0 else np.inf
+        fl = _flag(_few(lo, hi, i, 2), not det > 0.0, ci > cond_limit)
+        # T_k = h dM_k/dx = k M_{k-1} + D_k
+        t0 = d0
+        t1 = m0 + d1
+        t2 = 2.0 * m1 + d2
+        beta = -m1 / m2                      # eq. 14a in s
+        alpha = 1.0 / (m0 + beta * m1)       # eq. 14b
+        dbeta = -(t1 + beta * t2) / m2
+        dalpha = -alpha * alpha * (t0 + dbeta * m1 + beta * t1)
+        hg = (alpha * (g0 + beta * g1) + dalpha * (f0 + beta * f1)
+              + alpha * dbeta * f1 + alpha * beta * f0)
+        cond[i] = ci
+        flag[i] = fl
+        grad[i] = hg / h if fl == FLAG_OK else np.nan
+
+
 @njit(parallel=True, cache=True, error_model="numpy")
 def rk1_kernel(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag):
     """Eqs 13-15, W1 = alpha (1 + beta s) W, differentiated with the full chain rule."""
     n = x.size
     for c in prange((n + _CHUNK - 1) // _CHUNK):
         c0, c1 = _chunk(n, c)
-        acc = np.zeros(10 * _ROW)
-        _sweep_chunk(x, vol, f, h, kid, qscale, norm, lo, hi, c0, c1, acc, _acc_rk1, True)
-        for q in range(uint64(c1 - c0)):
-            i = uint64(c0) + q
-            m0 = acc[q]
-            m1 = acc[q + _R[1]]
-            m2 = acc[q + _R[2]]
-            d0 = acc[q + _R[3]]
-            d1 = acc[q + _R[4]]
-            d2 = acc[q + _R[5]]
-            f0 = acc[q + _R[6]]
-            f1 = acc[q + _R[7]]
-            g0 = acc[q + _R[8]]
-            g1 = acc[q + _R[9]]
-            det = m0 * m2 - m1 * m1
-            nrm = max(abs(m0) + abs(m1), abs(m1) + abs(m2))
-            ci = nrm * nrm / det if det > 0.0 else np.inf
-            fl = _flag(_few(lo, hi, i, 2), not det > 0.0, ci > cond_limit)
-            # T_k = h dM_k/dx = k M_{k-1} + D_k
-            t0 = d0
-            t1 = m0 + d1
-            t2 = 2.0 * m1 + d2
-            beta = -m1 / m2                      # eq. 14a in s
-            alpha = 1.0 / (m0 + beta * m1)       # eq. 14b
-            dbeta = -(t1 + beta * t2) / m2
-            dalpha = -alpha * alpha * (t0 + dbeta * m1 + beta * t1)
-            hg = (alpha * (g0 + beta * g1) + dalpha * (f0 + beta * f1)
-                  + alpha * dbeta * f1 + alpha * beta * f0)
-            cond[i] = ci
-            flag[i] = fl
-            grad[i] = hg / h if fl == FLAG_OK else np.nan
+        _rk1_chunk(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag,
+                   c0, c1)
 
 
 @njit(inline="always")
@@ -450,57 +485,64 @@ def _acc_rk2(acc, p, s, a, b, fj, fi):
     acc[p + _R[15]] += fj * b2
 
 
+@njit(cache=True, error_model="numpy")
+def _rk2_chunk(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag,
+               c0, c1):
+    acc = np.zeros(16 * _ROW)
+    _sweep_chunk(x, vol, f, h, kid, qscale, norm, lo, hi, c0, c1, acc, _acc_rk2, True)
+    for q in range(uint64(c1 - c0)):
+        i = uint64(c0) + q
+        m0 = acc[q]
+        m1 = acc[q + _R[1]]
+        m2 = acc[q + _R[2]]
+        m3 = acc[q + _R[3]]
+        m4 = acc[q + _R[4]]
+        d0 = acc[q + _R[5]]
+        d1 = acc[q + _R[6]]
+        d2 = acc[q + _R[7]]
+        d3 = acc[q + _R[8]]
+        d4 = acc[q + _R[9]]
+        f0 = acc[q + _R[10]]
+        f1 = acc[q + _R[11]]
+        f2 = acc[q + _R[12]]
+        g0 = acc[q + _R[13]]
+        g1 = acc[q + _R[14]]
+        g2 = acc[q + _R[15]]
+        ci, det = _cond1_sym3(m0, m1, m2, m3, m4)
+        fl = _flag(_few(lo, hi, i, 3), not det > 0.0, ci > cond_limit)
+        t0 = d0
+        t1 = m0 + d1
+        t2 = 2.0 * m1 + d2
+        t3 = 3.0 * m2 + d3
+        t4 = 4.0 * m3 + d4
+        # eq. 17a multiplied through by M2/M2: gamma' = (M2^2 - M1 M3) / (M3^2 - M2 M4)
+        num = m2 * m2 - m1 * m3
+        den = m3 * m3 - m2 * m4
+        gam = num / den
+        dnum = 2.0 * m2 * t2 - t1 * m3 - m1 * t3
+        dden = 2.0 * m3 * t3 - t2 * m4 - m2 * t4
+        dgam = (dnum * den - num * dden) / (den * den)
+        beta = -(m1 + gam * m3) / m2                        # eq. 17b
+        dbeta = -(t1 + dgam * m3 + gam * t3 + beta * t2) / m2
+        alpha = 1.0 / (m0 + beta * m1 + gam * m2)           # eq. 17c with beta'
+        dalpha = -alpha * alpha * (t0 + dbeta * m1 + beta * t1 + dgam * m2 + gam * t2)
+        hg = (alpha * (g0 + beta * g1 + gam * g2)
+              + dalpha * (f0 + beta * f1 + gam * f2)
+              + alpha * (dbeta * f1 + dgam * f2)
+              + alpha * (beta * f0 + 2.0 * gam * f1))
+        cond[i] = ci
+        flag[i] = fl
+        grad[i] = hg / h if fl == FLAG_OK else np.nan
+
+
 @njit(parallel=True, cache=True, error_model="numpy")
 def rk2_kernel(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag):
     """Eqs 16-19 with the errata of NOTES.md: W2 = alpha' (1 + beta' s + gamma' s^2) W."""
     n = x.size
     for c in prange((n + _CHUNK - 1) // _CHUNK):
         c0, c1 = _chunk(n, c)
-        acc = np.zeros(16 * _ROW)
-        _sweep_chunk(x, vol, f, h, kid, qscale, norm, lo, hi, c0, c1, acc, _acc_rk2, True)
-        for q in range(uint64(c1 - c0)):
-            i = uint64(c0) + q
-            m0 = acc[q]
-            m1 = acc[q + _R[1]]
-            m2 = acc[q + _R[2]]
-            m3 = acc[q + _R[3]]
-            m4 = acc[q + _R[4]]
-            d0 = acc[q + _R[5]]
-            d1 = acc[q + _R[6]]
-            d2 = acc[q + _R[7]]
-            d3 = acc[q + _R[8]]
-            d4 = acc[q + _R[9]]
-            f0 = acc[q + _R[10]]
-            f1 = acc[q + _R[11]]
-            f2 = acc[q + _R[12]]
-            g0 = acc[q + _R[13]]
-            g1 = acc[q + _R[14]]
-            g2 = acc[q + _R[15]]
-            ci, det = _cond1_sym3(m0, m1, m2, m3, m4)
-            fl = _flag(_few(lo, hi, i, 3), not det > 0.0, ci > cond_limit)
-            t0 = d0
-            t1 = m0 + d1
-            t2 = 2.0 * m1 + d2
-            t3 = 3.0 * m2 + d3
-            t4 = 4.0 * m3 + d4
-            # eq. 17a multiplied through by M2/M2: gamma' = (M2^2 - M1 M3) / (M3^2 - M2 M4)
-            num = m2 * m2 - m1 * m3
-            den = m3 * m3 - m2 * m4
-            gam = num / den
-            dnum = 2.0 * m2 * t2 - t1 * m3 - m1 * t3
-            dden = 2.0 * m3 * t3 - t2 * m4 - m2 * t4
-            dgam = (dnum * den - num * dden) / (den * den)
-            beta = -(m1 + gam * m3) / m2                        # eq. 17b
-            dbeta = -(t1 + dgam * m3 + gam * t3 + beta * t2) / m2
-            alpha = 1.0 / (m0 + beta * m1 + gam * m2)           # eq. 17c with beta'
-            dalpha = -alpha * alpha * (t0 + dbeta * m1 + beta * t1 + dgam * m2 + gam * t2)
-            hg = (alpha * (g0 + beta * g1 + gam * g2)
-                  + dalpha * (f0 + beta * f1 + gam * f2)
-                  + alpha * (dbeta * f1 + dgam * f2)
-                  + alpha * (beta * f0 + 2.0 * gam * f1))
-            cond[i] = ci
-            flag[i] = fl
-            grad[i] = hg / h if fl == FLAG_OK else np.nan
+        _rk2_chunk(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag,
+                   c0, c1)
 
 
 # ------------------------------------- reproducing kernels of any order p, solved
@@ -537,6 +579,144 @@ def _cholesky_inverse(mat, lower, inv, n):
     return True
 
 
+@njit(cache=True, error_model="numpy")
+def _rkp_chunk(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag,
+               c0, c1):
+    p = order
+    nb = p + 1
+    nm = 2 * p + 1
+    # accumulator rows (stride _ROW): M_k at k, D_k at nm + k, F_k at 2 nm + k, G_k at 2 nm + nb + k
+    nrow = 2 * nm + 2 * nb
+    acc = np.zeros(nrow * _ROW)
+    tmp = np.empty(6 * _ROW)  # one row of slot values each, padded like acc
+    ts = tmp[:_CHUNK]
+    ta = tmp[_ROW:_ROW + _CHUNK]
+    tb = tmp[2 * _ROW:2 * _ROW + _CHUNK]
+    tfa = tmp[3 * _ROW:3 * _ROW + _CHUNK]
+    tfb = tmp[4 * _ROW:4 * _ROW + _CHUNK]
+    pw = tmp[5 * _ROW:5 * _ROW + _CHUNK]
+    kmax, j0, j1, pairs = _hull(lo, hi, c0, c1)
+    whole = _worth(kmax, pairs, c1 - c0)
+    i0 = c0
+    while i0 < c1:
+        i1 = c1 if whole else _block_end(lo, hi, i0, c1)
+        if not whole:
+            kmax, j0, j1, pairs = _hull(lo, hi, i0, i1)
+        if kmax < 0:
+            i0 = i1
+            continue
+        t0, ncol, S, Wt, Dt, vn, vq = _block_tables(
+            x, vol, h, kid, qscale, norm, i0, i1, kmax, j0, j1, True)
+        for d in range(-kmax, kmax + 1):
+            ia = max(i0, j0 - d)
+            ib = min(i1, j1 - d)
+            if ib <= ia:
+                continue
+            sg = 1.0 if d >= 0 else -1.0
+            toff = uint64(abs(d) * ncol + min(d, 0) + ia - t0)
+            voff = uint64(ia + d - j0)
+            ui = uint64(ia)
+            uj = uint64(ia + d)
+            cnt = uint64(ib - ia)
+            for t in range(cnt):
+                i = ui + t
+                j = uj + t
+                inside = (lo[i] <= int64(j)) & (int64(j) < hi[i])
+                sv = S[toff + t] * sg
+                dd = vq[voff + t] * Dt[toff + t]
+                a = vn[voff + t] * Wt[toff + t]
+                fv = f[j]
+                b = dd if sv > 0.0 else -dd
+                a = a if inside else 0.0
+                b = b if inside else 0.0
+                fj = fv if inside else 0.0
+                ts[t] = sv
+                ta[t] = a
+                tb[t] = b
+                tfa[t] = fj * a
+                tfb[t] = fj * b
+                pw[t] = 1.0
+            poff = uint64(ia - c0)
+            for k in range(nm):
+                rm = uint64(k) * _ROWU + poff
+                rd = uint64(nm + k) * _ROWU + poff
+                for t in range(cnt):
+                    acc[rm + t] += ta[t] * pw[t]
+                    acc[rd + t] += tb[t] * pw[t]
+                if k < nb:
+                    rf = uint64(2 * nm + k) * _ROWU + poff
+                    rg = uint64(2 * nm + nb + k) * _ROWU + poff
+                    for t in range(cnt):
+                        acc[rf + t] += tfa[t] * pw[t]
+                        acc[rg + t] += tfb[t] * pw[t]
+                for t in range(cnt):
+                    pw[t] *= ts[t]
+        i0 = i1
+    mom = np.empty(nm)
+    dmom = np.empty(nm)
+    fm = np.empty(nb)
+    gm = np.empty(nb)
+    mat = np.empty((nb, nb))
+    lower = np.zeros((nb, nb))
+    inv = np.empty((nb, nb))
+    tc = np.empty(nb)
+    for i in range(c0, c1):
+        q = i - c0
+        for k in range(nm):
+            mom[k] = acc[k * _ROW + q]
+            dmom[k] = acc[(nm + k) * _ROW + q]
+        for k in range(nb):
+            fm[k] = acc[(2 * nm + k) * _ROW + q]
+            gm[k] = acc[(2 * nm + nb + k) * _ROW + q]
+        nrm = 0.0
+        for r in range(nb):
+            rowsum = 0.0
+            for c in range(nb):
+                mat[r, c] = mom[r + c]
+                rowsum += abs(mom[r + c])
+            nrm = max(nrm, rowsum)
+        ok = _cholesky_inverse(mat, lower, inv, nb)
+        if ok:
+            ninv = 0.0
+            for r in range(nb):
+                rowsum = 0.0
+                for c in range(nb):
+                    rowsum += abs(inv[r, c])
+                ninv = max(ninv, rowsum)
+            cond[i] = nrm * ninv
+        else:
+            cond[i] = np.inf
+        if _few(lo, hi, i, nb):
+            flag[i] = FLAG_FEW
+        elif not ok:
+            flag[i] = FLAG_SINGULAR
+        elif cond[i] > cond_limit:
+            flag[i] = FLAG_ILLCOND
+        else:
+            flag[i] = FLAG_OK
+        if flag[i] != FLAG_OK:
+            grad[i] = np.nan
+            continue
+        # c = inv[:, 0]; tc = T c
+        for r in range(nb):
+            accum = 0.0
+            for c in range(nb):
+                k = r + c
+                t = dmom[k] + (k * mom[k - 1] if k > 0 else 0.0)
+                accum += t * inv[c, 0]
+            tc[r] = accum
+        hg = 0.0
+        for k in range(nb):
+            ck = inv[k, 0]
+            dck = 0.0
+            for c in range(nb):
+                dck -= inv[k, c] * tc[c]
+            hg += ck * gm[k] + dck * fm[k]
+            if k > 0:
+                hg += ck * k * fm[k - 1]
+        grad[i] = hg / h
+
+
 @njit(parallel=True, cache=True, error_model="numpy")
 def rkp_kernel(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag):
     """Reproducing kernel of order p: W~ = W sum_k c_k s^k with sum V s^m W~ = delta_m0.
@@ -545,141 +725,10 @@ def rkp_kernel(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad,
     + D_{m+k}; then h grad = sum_k c_k (G_k + k F_{k-1}) + (h dc_k) F_k.
     """
     n = x.size
-    p = order
-    nb = p + 1
-    nm = 2 * p + 1
-    # accumulator rows (stride _ROW): M_k at k, D_k at nm + k, F_k at 2 nm + k, G_k at 2 nm + nb + k
-    nrow = 2 * nm + 2 * nb
-    for chunk in prange((n + _CHUNK - 1) // _CHUNK):
-        c0, c1 = _chunk(n, chunk)
-        acc = np.zeros(nrow * _ROW)
-        tmp = np.empty(6 * _ROW)  # one row of slot values each, padded like acc
-        ts = tmp[:_CHUNK]
-        ta = tmp[_ROW:_ROW + _CHUNK]
-        tb = tmp[2 * _ROW:2 * _ROW + _CHUNK]
-        tfa = tmp[3 * _ROW:3 * _ROW + _CHUNK]
-        tfb = tmp[4 * _ROW:4 * _ROW + _CHUNK]
-        pw = tmp[5 * _ROW:5 * _ROW + _CHUNK]
-        kmax, j0, j1, pairs = _hull(lo, hi, c0, c1)
-        whole = _worth(kmax, pairs, c1 - c0)
-        i0 = c0
-        while i0 < c1:
-            i1 = c1 if whole else _block_end(lo, hi, i0, c1)
-            if not whole:
-                kmax, j0, j1, pairs = _hull(lo, hi, i0, i1)
-            if kmax < 0:
-                i0 = i1
-                continue
-            t0, ncol, S, Wt, Dt, vn, vq = _block_tables(
-                x, vol, h, kid, qscale, norm, i0, i1, kmax, j0, j1, True)
-            for d in range(-kmax, kmax + 1):
-                ia = max(i0, j0 - d)
-                ib = min(i1, j1 - d)
-                if ib <= ia:
-                    continue
-                sg = 1.0 if d >= 0 else -1.0
-                toff = uint64(abs(d) * ncol + min(d, 0) + ia - t0)
-                voff = uint64(ia + d - j0)
-                ui = uint64(ia)
-                uj = uint64(ia + d)
-                cnt = uint64(ib - ia)
-                for t in range(cnt):
-                    i = ui + t
-                    j = uj + t
-                    inside = (lo[i] <= int64(j)) & (int64(j) < hi[i])
-                    sv = S[toff + t] * sg
-                    dd = vq[voff + t] * Dt[toff + t]
-                    a = vn[voff + t] * Wt[toff + t]
-                    fv = f[j]
-                    b = dd if sv > 0.0 else -dd
-                    a = a if inside else 0.0
-                    b = b if inside else 0.0
-                    fj = fv if inside else 0.0
-                    ts[t] = sv
-                    ta[t] = a
-                    tb[t] = b
-                    tfa[t] = fj * a
-                    tfb[t] = fj * b
-                    pw[t] = 1.0
-                poff = uint64(ia - c0)
-                for k in range(nm):
-                    rm = uint64(k) * _ROWU + poff
-                    rd = uint64(nm + k) * _ROWU + poff
-                    for t in range(cnt):
-                        acc[rm + t] += ta[t] * pw[t]
-                        acc[rd + t] += tb[t] * pw[t]
-                    if k < nb:
-                        rf = uint64(2 * nm + k) * _ROWU + poff
-                        rg = uint64(2 * nm + nb + k) * _ROWU + poff
-                        for t in range(cnt):
-                            acc[rf + t] += tfa[t] * pw[t]
-                            acc[rg + t] += tfb[t] * pw[t]
-                    for t in range(cnt):
-                        pw[t] *= ts[t]
-            i0 = i1
-        mom = np.empty(nm)
-        dmom = np.empty(nm)
-        fm = np.empty(nb)
-        gm = np.empty(nb)
-        mat = np.empty((nb, nb))
-        lower = np.zeros((nb, nb))
-        inv = np.empty((nb, nb))
-        tc = np.empty(nb)
-        for i in range(c0, c1):
-            q = i - c0
-            for k in range(nm):
-                mom[k] = acc[k * _ROW + q]
-                dmom[k] = acc[(nm + k) * _ROW + q]
-            for k in range(nb):
-                fm[k] = acc[(2 * nm + k) * _ROW + q]
-                gm[k] = acc[(2 * nm + nb + k) * _ROW + q]
-            nrm = 0.0
-            for r in range(nb):
-                rowsum = 0.0
-                for c in range(nb):
-                    mat[r, c] = mom[r + c]
-                    rowsum += abs(mom[r + c])
-                nrm = max(nrm, rowsum)
-            ok = _cholesky_inverse(mat, lower, inv, nb)
-            if ok:
-                ninv = 0.0
-                for r in range(nb):
-                    rowsum = 0.0
-                    for c in range(nb):
-                        rowsum += abs(inv[r, c])
-                    ninv = max(ninv, rowsum)
-                cond[i] = nrm * ninv
-            else:
-                cond[i] = np.inf
-            if _few(lo, hi, i, nb):
-                flag[i] = FLAG_FEW
-            elif not ok:
-                flag[i] = FLAG_SINGULAR
-            elif cond[i] > cond_limit:
-                flag[i] = FLAG_ILLCOND
-            else:
-                flag[i] = FLAG_OK
-            if flag[i] != FLAG_OK:
-                grad[i] = np.nan
-                continue
-            # c = inv[:, 0]; tc = T c
-            for r in range(nb):
-                accum = 0.0
-                for c in range(nb):
-                    k = r + c
-                    t = dmom[k] + (k * mom[k - 1] if k > 0 else 0.0)
-                    accum += t * inv[c, 0]
-                tc[r] = accum
-            hg = 0.0
-            for k in range(nb):
-                ck = inv[k, 0]
-                dck = 0.0
-                for c in range(nb):
-                    dck -= inv[k, c] * tc[c]
-                hg += ck * gm[k] + dck * fm[k]
-                if k > 0:
-                    hg += ck * k * fm[k - 1]
-            grad[i] = hg / h
+    for c in prange((n + _CHUNK - 1) // _CHUNK):
+        c0, c1 = _chunk(n, c)
+        _rkp_chunk(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag,
+                   c0, c1)
 
 
 # ------------------------------------------------------------------ registry
