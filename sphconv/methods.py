@@ -580,6 +580,21 @@ def _cholesky_inverse(mat, lower, inv, n):
 
 
 @njit(cache=True, error_model="numpy")
+def _chol_solve(lower, rhs, out, n):
+    """Solve (L L^T) out = rhs with the lower Cholesky factor L."""
+    for r in range(n):
+        acc = rhs[r]
+        for m in range(r):
+            acc -= lower[r, m] * out[m]
+        out[r] = acc / lower[r, r]
+    for r in range(n - 1, -1, -1):
+        acc = out[r]
+        for m in range(r + 1, n):
+            acc -= lower[m, r] * out[m]
+        out[r] = acc / lower[r, r]
+
+
+@njit(cache=True, error_model="numpy")
 def _rkp_chunk(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag,
                c0, c1):
     p = order
@@ -659,7 +674,9 @@ def _rkp_chunk(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad,
     mat = np.empty((nb, nb))
     lower = np.zeros((nb, nb))
     inv = np.empty((nb, nb))
-    tc = np.empty(nb)
+    e0 = np.empty(nb)
+    cvec = np.empty(nb)
+    dvec = np.empty(nb)
     for i in range(c0, c1):
         q = i - c0
         for k in range(nm):
@@ -697,23 +714,24 @@ def _rkp_chunk(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad,
         if flag[i] != FLAG_OK:
             grad[i] = np.nan
             continue
-        # c = inv[:, 0]; tc = T c
+        # c = M^-1 e0 and d = M^-1 F by triangular solves with the Cholesky factor, then
+        # h grad = c.(G + k F_{k-1}) - c.(T d) (T is symmetric, so dc.F = -c.(T d)).
+        # Applying the explicit inverse twice (dc = -M^-1 T c) would grow round-off like
+        # cond^2 eps; this keeps it at cond eps (tests/test_methods.py, clustered layouts).
+        for r in range(nb):
+            e0[r] = 1.0 if r == 0 else 0.0
+        _chol_solve(lower, e0, cvec, nb)
+        _chol_solve(lower, fm, dvec, nb)
+        hg = 0.0
         for r in range(nb):
             accum = 0.0
             for c in range(nb):
                 k = r + c
                 t = dmom[k] + (k * mom[k - 1] if k > 0 else 0.0)
-                accum += t * inv[c, 0]
-            tc[r] = accum
-        hg = 0.0
-        for k in range(nb):
-            ck = inv[k, 0]
-            dck = 0.0
-            for c in range(nb):
-                dck -= inv[k, c] * tc[c]
-            hg += ck * gm[k] + dck * fm[k]
-            if k > 0:
-                hg += ck * k * fm[k - 1]
+                accum += t * dvec[c]
+            hg += cvec[r] * (gm[r] - accum)
+            if r > 0:
+                hg += cvec[r] * r * fm[r - 1]
         grad[i] = hg / h
 
 
@@ -722,7 +740,8 @@ def rkp_kernel(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad,
     """Reproducing kernel of order p: W~ = W sum_k c_k s^k with sum V s^m W~ = delta_m0.
 
     c = M^-1 e0 and h dc/dx = -M^-1 T c, with M_mk = M_{m+k}, T_mk = (m+k) M_{m+k-1}
-    + D_{m+k}; then h grad = sum_k c_k (G_k + k F_{k-1}) + (h dc_k) F_k.
+    + D_{m+k}; then h grad = sum_k c_k (G_k + k F_{k-1}) + (h dc_k) F_k, assembled as
+    c.(G + k F_{k-1}) - c.(T M^-1 F) with Cholesky solves (T and M are symmetric).
     """
     n = x.size
     for c in prange((n + _CHUNK - 1) // _CHUNK):
