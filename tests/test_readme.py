@@ -1,0 +1,28 @@
+"""The README's generated blocks show exactly the committed files in results/ (so a
+number in the README cannot drift from the run that produced it), and the README names
+the two commands."""
+from pathlib import Path
+
+from sphconv.readme import BLOCKS, block
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def test_generated_blocks_match_results():
+    text = (ROOT / "README.md").read_text()
+    shown = 0
+    for name, rel in BLOCKS.items():
+        body = block(text, name)
+        if body is None:
+            continue
+        path = ROOT / rel
+        assert path.exists(), f"README block {name!r} shows {rel}, which is not committed"
+        assert body == path.read_text().rstrip("\n") + "\n", (
+            f"README block {name!r} differs from {rel}: run `python -m sphconv.readme`")
+        shown += 1
+    assert shown >= 4  # the paper report, cheapest table, stability matrix, benchmarks
+
+
+def test_readme_names_the_two_commands():
+    text = (ROOT / "README.md").read_text()
+    assert "make paper" in text and "make test" in text
