@@ -211,16 +211,30 @@ def _fill_rows(x, h, qscale, c0, c1, kmax, S, Wt, Dt, w, dw, with_w):
     n = uint64(x.size)
     ncol = uint64(c1 - c0)
     first = uint64(c0)
-    for k in range(uint64(kmax) + uint64(1)):
+    # row k = 0 (each particle with itself): s = (x_b - x_b) / h = +0 for finite x,
+    # the same values for every b
+    s0 = (x[first] - x[first]) / h
+    w0 = w(abs(s0) * qscale) if with_w else 0.0
+    dw0 = dw(abs(s0) * qscale)
+    for b in range(ncol):
+        S[b] = s0
+        Dt[b] = dw0
+        if with_w:
+            Wt[b] = w0
+    for k in range(uint64(1), uint64(kmax) + uint64(1)):
         row = k * ncol
         stop = min(uint64(c1), n - k) if k < n else first
         for b in range(first, stop):
             s = (x[b] - x[b + k]) / h
             q = abs(s) * qscale
+            # values first, then the stores: a store between the two evaluations makes
+            # LLVM split it into masked stores per branch of w, which are slow
+            wv = w(q) if with_w else 0.0
+            dv = dw(q)
             S[row + (b - first)] = s
+            Dt[row + (b - first)] = dv
             if with_w:
-                Wt[row + (b - first)] = w(q)
-            Dt[row + (b - first)] = dw(q)
+                Wt[row + (b - first)] = wv
 
 
 @njit(inline="always")
@@ -239,7 +253,8 @@ def pair_table(kid, x, h, qscale, c0, c1, kmax, S, Wt, Dt, with_w):
     ``S[e] = (x[b] - x[b + k]) / h``, ``Dt[e] = dw(|S[e]| qscale)`` and, if
     ``with_w``, ``Wt[e] = w(|S[e]| qscale)`` for every ``b + k < x.size``: exactly the
     numbers the per-pair formula gives, since ``x_i - x_j = -(x_j - x_i)`` in floating
-    point.  The kernel branch is taken once per call, outside the loops.
+    point (x finite, as validated by the API).  The kernel branch is taken once per
+    call, outside the loops.
     """
     if kid == 0:
         _fill(x, h, qscale, c0, c1, kmax, S, Wt, Dt, _cubic_w, _cubic_dw, with_w)

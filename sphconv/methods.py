@@ -61,6 +61,7 @@ FLAG_OK, FLAG_FEW, FLAG_SINGULAR, FLAG_ILLCOND = 0, 1, 2, 3
 FLAG_NAMES = {0: "ok", 1: "too_few_neighbours", 2: "singular", 3: "ill_conditioned"}
 MAX_ORDER = 6
 _CHUNK = 256
+_LIGHT = 512  # chunk of the one-accumulator methods (sph, sph_diff): less overhead per pair
 # Accumulator row r of a chunk starts at r * _ROW.  The padding keeps rows from being a
 # multiple of 4 KiB apart (a load then waits on an unrelated store to the row 4 KiB
 # below: 4K aliasing, about 20% of the sweep time of rk2).  Unsigned offsets keep Numba
@@ -98,18 +99,27 @@ def _hull(lo, hi, i0, i1):
     """``(K, j0, j1, pairs)`` of the block [i0, i1): the largest |j - i| over its windows,
     the hull [j0, j1) of the non-empty windows and their number of pairs; ``K = -1`` if
     every window is empty.  Branch-free, so that it vectorises."""
+    big = np.iinfo(np.int64).max
     kmax = -1
-    j0 = lo[i0] + hi[i0] + i1  # above any index; the first non-empty window replaces it
+    j0 = big
     j1 = -1
     pairs = 0
     for i in range(uint64(i0), uint64(i1)):
         w = hi[i] - lo[i]
         some = w > 0
-        k = max(int64(i) - lo[i], hi[i] - 1 - int64(i), 0)
-        kmax = max(kmax, k if some else -1)
-        j0 = min(j0, lo[i] if some else j0)
-        j1 = max(j1, hi[i] if some else -1)
+        # explicit compare-and-select: the forms LLVM recognises as min/max reductions
+        left = int64(i) - lo[i]
+        right = hi[i] - 1 - int64(i)
+        k = left if left > right else right  # >= 0 for a non-empty window
+        k = k if some else -1
+        kmax = k if k > kmax else kmax
+        a = lo[i] if some else big
+        j0 = a if a < j0 else j0
+        b = hi[i] if some else -1
+        j1 = b if b > j1 else j1
         pairs += w if some else 0
+    if kmax < 0:
+        j0 = i0
     return kmax, j0, j1, pairs
 
 
@@ -233,9 +243,9 @@ def _flag(few, singular, illcond):
 
 
 @njit(cache=True, error_model="numpy")
-def _chunk(n, c):
-    i0 = c * _CHUNK
-    return i0, min(n, i0 + _CHUNK)
+def _chunk(n, c, length):
+    i0 = c * length
+    return i0, min(n, i0 + length)
 
 
 # ---------------------------------------------------------------- baselines
@@ -263,7 +273,7 @@ def _finish_plain(acc, c0, c1, h, grad, cond, flag):
 @njit(cache=True, error_model="numpy")
 def _sph_chunk(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag,
                c0, c1):
-    acc = np.zeros(_ROW)
+    acc = np.zeros(_LIGHT)
     _sweep_chunk(x, vol, f, h, kid, qscale, norm, lo, hi, c0, c1, acc, _acc_sph, False)
     _finish_plain(acc, c0, c1, h, grad, cond, flag)
 
@@ -271,8 +281,8 @@ def _sph_chunk(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad,
 @njit(parallel=True, cache=True, error_model="numpy")
 def sph_kernel(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag):
     n = x.size
-    for c in prange((n + _CHUNK - 1) // _CHUNK):
-        c0, c1 = _chunk(n, c)
+    for c in prange((n + _LIGHT - 1) // _LIGHT):
+        c0, c1 = _chunk(n, c, _LIGHT)
         _sph_chunk(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag,
                    c0, c1)
 
@@ -280,7 +290,7 @@ def sph_kernel(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad,
 @njit(cache=True, error_model="numpy")
 def _sph_diff_chunk(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag,
                     c0, c1):
-    acc = np.zeros(_ROW)
+    acc = np.zeros(_LIGHT)
     _sweep_chunk(x, vol, f, h, kid, qscale, norm, lo, hi, c0, c1, acc, _acc_sph_diff,
                  False)
     _finish_plain(acc, c0, c1, h, grad, cond, flag)
@@ -289,8 +299,8 @@ def _sph_diff_chunk(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, 
 @njit(parallel=True, cache=True, error_model="numpy")
 def sph_diff_kernel(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag):
     n = x.size
-    for c in prange((n + _CHUNK - 1) // _CHUNK):
-        c0, c1 = _chunk(n, c)
+    for c in prange((n + _LIGHT - 1) // _LIGHT):
+        c0, c1 = _chunk(n, c, _LIGHT)
         _sph_diff_chunk(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag,
                         c0, c1)
 
@@ -326,7 +336,7 @@ def kgc_kernel(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad,
     """Eqs 4-6: L_i = (sum V (x_j - x_i) dW)^-1, grad = L sum V (f_j - f_i) dW."""
     n = x.size
     for c in prange((n + _CHUNK - 1) // _CHUNK):
-        c0, c1 = _chunk(n, c)
+        c0, c1 = _chunk(n, c, _CHUNK)
         _kgc_chunk(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag,
                    c0, c1)
 
@@ -370,7 +380,7 @@ def cgck_kernel(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad
     """Eqs 7-12: L-corrected gradient of the Shepard kernel, summing f_j (eq. 12)."""
     n = x.size
     for c in prange((n + _CHUNK - 1) // _CHUNK):
-        c0, c1 = _chunk(n, c)
+        c0, c1 = _chunk(n, c, _CHUNK)
         _cgck_chunk(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag,
                     c0, c1)
 
@@ -435,7 +445,7 @@ def rk1_kernel(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad,
     """Eqs 13-15, W1 = alpha (1 + beta s) W, differentiated with the full chain rule."""
     n = x.size
     for c in prange((n + _CHUNK - 1) // _CHUNK):
-        c0, c1 = _chunk(n, c)
+        c0, c1 = _chunk(n, c, _CHUNK)
         _rk1_chunk(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag,
                    c0, c1)
 
@@ -540,7 +550,7 @@ def rk2_kernel(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad,
     """Eqs 16-19 with the errata of NOTES.md: W2 = alpha' (1 + beta' s + gamma' s^2) W."""
     n = x.size
     for c in prange((n + _CHUNK - 1) // _CHUNK):
-        c0, c1 = _chunk(n, c)
+        c0, c1 = _chunk(n, c, _CHUNK)
         _rk2_chunk(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag,
                    c0, c1)
 
@@ -745,7 +755,7 @@ def rkp_kernel(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad,
     """
     n = x.size
     for c in prange((n + _CHUNK - 1) // _CHUNK):
-        c0, c1 = _chunk(n, c)
+        c0, c1 = _chunk(n, c, _CHUNK)
         _rkp_chunk(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag,
                    c0, c1)
 
