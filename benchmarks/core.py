@@ -1,0 +1,306 @@
+"""Measurement protocol of the benchmark suite: cases, timing, provenance.
+
+Everything here returns plain dicts (one per table row); ``run.py`` orchestrates,
+``report.py`` draws.  Definitions used in every row:
+
+* a *case* is ``(method, kernel, layout, eta, n)``: ``n`` particles of the layout on
+  [0, 1] with ``dx = 1 / n`` (cells: exactly n particles), ``h = eta dx``, field
+  ``f = sin(2 pi x) + x^3``;
+* the timed call is the jitted gradient kernel alone (``Method.kernel`` on arrays
+  prepared once by ``sphconv.api.prepare``), outputs preallocated;
+* ``n_pairs = sum(hi - lo)``: ordered (i, j) pairs evaluated, the particle itself
+  included;
+* a timing is the median of ``repeats`` wall-clock runs (``time.perf_counter``) after
+  one warm-up call, whose time is kept as ``warmup_s``; min, max and the quartiles
+  are kept too, with the CPU time of the process over the same runs (all threads), so
+  that contention from other processes on the machine shows up as wall > CPU / threads.
+"""
+from __future__ import annotations
+
+import json
+import os
+import platform
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+# ------------------------------------------------------------------ provenance
+
+
+def cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
+def git_commit() -> str:
+    try:
+        rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT,
+                             capture_output=True, text=True, timeout=10).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--", "sphconv"], cwd=ROOT,
+                               capture_output=True, text=True, timeout=10).stdout.strip()
+        return rev + ("+dirty" if dirty else "")
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def machine_info() -> dict:
+    """Columns shared by every row: machine, versions, threading."""
+    import llvmlite
+    import numba
+
+    return {
+        "cpu_model": cpu_model(),
+        "n_cpus": os.cpu_count(),
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "numba": numba.__version__,
+        "llvmlite": llvmlite.__version__,
+        "numba_max_threads": numba.config.NUMBA_NUM_THREADS,
+        "threading_layer": _threading_layer(),
+        "git_commit": git_commit(),
+    }
+
+
+def _threading_layer() -> str:
+    import numba
+
+    try:
+        return numba.threading_layer()
+    except ValueError:  # no parallel function has run yet
+        from sphconv.methods import METHODS
+
+        prep = make_case("cells", 1.0, 64)
+        call(METHODS["sph"], prep)
+        return numba.threading_layer()
+
+
+def load_average() -> float:
+    try:
+        return os.getloadavg()[0]
+    except OSError:
+        return float("nan")
+
+
+# ------------------------------------------------- other processes on the machine
+
+
+def _jiffies():
+    """(busy jiffies of all CPUs, total jiffies of all CPUs, this process's jiffies)."""
+    try:
+        vals = [int(v) for v in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:]]
+        idle = vals[3] + (vals[4] if len(vals) > 4 else 0)
+        total = sum(vals[:8])
+        st = Path("/proc/self/stat").read_text().rsplit(")", 1)[1].split()
+        own = int(st[11]) + int(st[12])  # utime + stime of this process, all threads
+        return total - idle, total, own
+    except (OSError, ValueError, IndexError):
+        return None
+
+
+class ForeignLoad:
+    """CPU time used by *other* processes while the block runs, in cores.
+
+    ``with ForeignLoad() as fl: ...`` then ``fl.cores``: (busy jiffies of the machine
+    minus this process's) / elapsed jiffies per CPU.  NaN where /proc is unavailable.
+    """
+
+    def __enter__(self):
+        self._a = _jiffies()
+        return self
+
+    def __exit__(self, *exc):
+        b = _jiffies()
+        self.cores = float("nan")
+        if self._a and b:
+            ncpu = os.cpu_count() or 1
+            dt = (b[1] - self._a[1]) / ncpu
+            if dt > 0:
+                self.cores = max(0.0, ((b[0] - self._a[0]) - (b[2] - self._a[2])) / dt)
+        return False
+
+
+def foreign_load(seconds=0.5) -> float:
+    with ForeignLoad() as fl:
+        time.sleep(seconds)
+    return fl.cores
+
+
+def wait_for_quiet(threshold=0.2, max_wait_s=120.0, log=None) -> float:
+    """Sleep until other processes use less than ``threshold`` cores (or give up after
+    ``max_wait_s``); returns the last foreign load seen."""
+    t0 = time.perf_counter()
+    load = foreign_load(0.3)
+    said = False
+    while not load < threshold and time.perf_counter() - t0 < max_wait_s:
+        if log and not said:
+            log(f"  (waiting: other processes use {load:.2f} cores)")
+            said = True
+        load = foreign_load(1.0)
+    return load
+
+
+# ---------------------------------------------------------------------- cases
+
+
+def field(x):
+    return np.sin(2.0 * np.pi * x) + x ** 3
+
+
+def make_case(layout: str, eta: float, n: int, kernel: str = "cubic_spline"):
+    """Particles, windows and buffers of a case: a dict the timed call reads."""
+    import sphconv
+    from sphconv.api import prepare
+
+    dx = 1.0 / n
+    x, vol = sphconv.make_particles(layout, 0.0, 1.0, dx)
+    h = eta * dx
+    xx, vv, kern, qscale, norm, lo, hi = prepare(x, vol, h, kernel)
+    return {
+        "x": xx, "vol": vv, "f": field(xx), "h": float(h), "kid": kern.kid,
+        "qscale": qscale, "norm": norm, "lo": lo, "hi": hi,
+        "grad": np.empty(xx.size), "cond": np.empty(xx.size),
+        "flag": np.empty(xx.size, dtype=np.int8),
+        "n": int(xx.size), "n_pairs": int(np.sum(hi - lo)), "layout": layout,
+        "eta": float(eta), "kernel": kernel,
+    }
+
+
+def call(method, c, cond_limit=1e12):
+    """One evaluation of ``method`` (a sphconv Method) on the prepared case ``c``."""
+    method.kernel(c["x"], c["vol"], c["f"], c["h"], c["kid"], c["qscale"], c["norm"],
+                  c["lo"], c["hi"], method.order, cond_limit, c["grad"], c["cond"],
+                  c["flag"])
+
+
+# --------------------------------------------------------------------- timing
+
+
+def repeats_for(first_s: float, min_repeats: int, budget_s: float, max_repeats: int = 200):
+    """Enough repeats to fill ``budget_s`` seconds, at least ``min_repeats``."""
+    if first_s <= 0:
+        return max_repeats
+    return int(min(max_repeats, max(min_repeats, budget_s / first_s)))
+
+
+def summarise(wall, cpu) -> dict:
+    wall = np.asarray(wall, dtype=float)
+    q1, med, q3 = np.percentile(wall, [25, 50, 75])
+    return {
+        "time_median_s": float(med), "time_min_s": float(wall.min()),
+        "time_max_s": float(wall.max()), "time_q1_s": float(q1), "time_q3_s": float(q3),
+        "repeats": int(wall.size), "cpu_median_s": float(np.median(cpu)),
+    }
+
+
+def time_calls(fns, min_repeats=5, budget_s=1.0):
+    """Time each zero-argument callable in ``fns`` (a dict); repeats are interleaved.
+
+    Each callable is warmed up once (time kept as ``warmup_s``), then all of them run in
+    turn ``repeats`` times, so that a burst of load from elsewhere hits every one of
+    them alike; this is what makes the ratios of the ``targets`` table fair.
+    """
+    warm = {}
+    for name, fn in fns.items():
+        t = time.perf_counter()
+        fn()
+        warm[name] = time.perf_counter() - t
+    # a second untimed call: the first may have included loading from the cache
+    first = {}
+    for name, fn in fns.items():
+        t = time.perf_counter()
+        fn()
+        first[name] = time.perf_counter() - t
+    reps = repeats_for(sum(first.values()), min_repeats, budget_s)
+    wall = {name: [] for name in fns}
+    cpu = {name: [] for name in fns}
+    with ForeignLoad() as fl:
+        for _ in range(reps):
+            for name, fn in fns.items():
+                c0 = time.process_time()
+                t0 = time.perf_counter()
+                fn()
+                wall[name].append(time.perf_counter() - t0)
+                cpu[name].append(time.process_time() - c0)
+    out = {}
+    for name in fns:
+        row = summarise(wall[name], cpu[name])
+        row["warmup_s"] = warm[name]
+        row["foreign_cpu_cores"] = fl.cores
+        out[name] = row
+    return out
+
+
+def measure(fns, min_repeats=5, budget_s=1.0, quiet=None, log=None):
+    """``time_calls`` on a quiet machine if possible.
+
+    With ``quiet = (threshold, max_wait_s, attempts)``: wait until other processes use
+    less than ``threshold`` cores, time, and if they used more than that during the
+    timing, try again (up to ``attempts`` times), keeping the attempt during which the
+    foreign load was lowest.  Its load is recorded in ``foreign_cpu_cores``, and the
+    number of attempts in ``attempts``.
+    """
+    if not quiet:
+        res = time_calls(fns, min_repeats, budget_s)
+        for r in res.values():
+            r["attempts"] = 1
+        return res
+    threshold, max_wait_s, attempts = quiet
+    best = None
+    for k in range(1, attempts + 1):
+        wait_for_quiet(threshold, max_wait_s, log)
+        res = time_calls(fns, min_repeats, budget_s)
+        load = next(iter(res.values()))["foreign_cpu_cores"]
+        if best is None or load < best[0]:
+            best = (load, res)
+        if load < threshold:
+            break
+    for r in best[1].values():
+        r["attempts"] = k
+    return best[1]
+
+
+def with_threads(nthreads: int, fn):
+    import numba
+
+    def run():
+        old = numba.get_num_threads()
+        numba.set_num_threads(nthreads)
+        try:
+            fn()
+        finally:
+            numba.set_num_threads(old)
+    return run
+
+
+def rate_columns(row: dict, n_pairs: int, threads: int) -> dict:
+    t = row["time_median_s"]
+    row["pairs_per_s"] = n_pairs / t if t > 0 else float("nan")
+    row["pairs_per_s_per_core"] = row["pairs_per_s"] / threads
+    row["ns_per_pair"] = 1e9 * t / n_pairs * threads if n_pairs else float("nan")
+    return row
+
+
+# ------------------------------------------------------------- subprocesses
+
+
+def run_worker(args, env_extra=None, timeout=1800) -> dict:
+    """Run ``python -m benchmarks.worker ARGS`` in a fresh interpreter; parse its JSON."""
+    env = dict(os.environ)
+    env.update(env_extra or {})
+    env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
+    proc = subprocess.run([sys.executable, "-m", "benchmarks.worker", *map(str, args)],
+                          cwd=ROOT, env=env, capture_output=True, text=True, timeout=timeout)
+    if proc.returncode != 0:
+        raise RuntimeError(f"benchmark worker {args} failed:\n{proc.stderr[-4000:]}")
+    return json.loads(proc.stdout.strip().splitlines()[-1])

@@ -1,0 +1,130 @@
+"""Measurements that need a fresh interpreter; each prints one JSON line.
+
+    python -m benchmarks.worker compile METHOD   # run with NUMBA_CACHE_DIR set
+    python -m benchmarks.worker memory METHOD N ETA
+
+``compile``: times ``import sphconv``, the neighbour search's first call and the
+method's first call on a 1000-particle case (jitting or loading from the cache in
+NUMBA_CACHE_DIR), and reports the dispatcher's cache hits and misses, so that a
+second run with the same directory shows whether anything was recompiled.
+
+``memory``: peak resident set size above the interpreter's baseline.  The baseline
+is taken after importing sphconv and running the method once on a tiny case (code
+loaded from the cache), then the kernel's peak RSS is reset (``/proc/self/clear_refs``)
+and the whole public pipeline runs at N particles: ``make_particles``, the field,
+``sphconv.gradient``.  Peak minus baseline, over N, is ``bytes_per_particle``.  A
+second measurement, ``kernel_bytes_per_particle``, resets the peak again once the
+inputs, windows and outputs exist and times only the jitted call: the evaluation's
+own extra memory (its per-chunk scratch), which would be ~100 bytes per pair with a
+pair list.  RSS sees Numba's allocations, which tracemalloc does not.
+"""
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+
+
+def _status(field: str) -> int:
+    """A ``kB`` line of /proc/self/status, in bytes."""
+    for line in Path("/proc/self/status").read_text().splitlines():
+        if line.startswith(field + ":"):
+            return int(line.split()[1]) * 1024
+    raise KeyError(field)
+
+
+def _reset_peak() -> bool:
+    try:
+        Path("/proc/self/clear_refs").write_text("5")
+        return True
+    except OSError:
+        return False
+
+
+def compile_times(method: str) -> dict:
+    t0 = time.perf_counter()
+    import numpy as np
+
+    import sphconv
+    from sphconv.api import prepare
+    from sphconv.methods import METHODS
+
+    t1 = time.perf_counter()
+    x, vol = sphconv.make_particles("cells", 0.0, 1.0, 1e-3)
+    prep = prepare(x, vol, 3e-3)
+    t2 = time.perf_counter()
+    meth = METHODS[method]
+    xx, vv, kern, qscale, norm, lo, hi = prep
+    g = np.empty(x.size)
+    c = np.empty(x.size)
+    fl = np.empty(x.size, dtype=np.int8)
+    meth.kernel(xx, vv, np.sin(xx), 3e-3, kern.kid, qscale, norm, lo, hi, meth.order, 1e12,
+                g, c, fl)
+    t3 = time.perf_counter()
+    stats = meth.kernel.stats
+    return {
+        "import_s": t1 - t0, "windows_first_call_s": t2 - t1, "first_call_s": t3 - t2,
+        "cache_hits": int(sum(stats.cache_hits.values())),
+        "cache_misses": int(sum(stats.cache_misses.values())),
+    }
+
+
+def memory(method: str, n: int, eta: float) -> dict:
+    import numpy as np
+
+    import sphconv
+    from sphconv.api import prepare
+    from sphconv.methods import METHODS
+
+    meth = METHODS[method]
+    x, vol = sphconv.make_particles("cells", 0.0, 1.0, 1.0 / 64)
+    sphconv.gradient(method, x, vol, np.sin(x), eta / 64)  # load the code, warm up
+    reset_ok = _reset_peak()
+    base = _status("VmRSS")
+    peak_before = _status("VmHWM")
+
+    x, vol = sphconv.make_particles("cells", 0.0, 1.0, 1.0 / n)
+    f = np.sin(2.0 * np.pi * x) + x ** 3
+    res = sphconv.gradient(method, x, vol, f, eta / n)
+    peak = _status("VmHWM")
+    n_part = int(x.size)
+    n_pairs = int(res.n_neighbours.sum())
+    del res
+
+    # the jitted evaluation alone, everything it reads and writes already allocated
+    h = eta / n
+    xx, vv, kern, qscale, norm, lo, hi = prepare(x, vol, h)
+    g = np.empty(n_part)
+    c = np.empty(n_part)
+    fl = np.empty(n_part, dtype=np.int8)
+    g[:] = 0.0
+    c[:] = 0.0
+    fl[:] = 0
+    reset_ok = _reset_peak() and reset_ok
+    base2 = _status("VmRSS")
+    meth.kernel(xx, vv, f, h, kern.kid, qscale, norm, lo, hi, meth.order, 1e12, g, c, fl)
+    peak2 = _status("VmHWM")
+    return {
+        "n": n_part, "n_pairs": n_pairs, "rss_baseline_bytes": base,
+        "peak_rss_bytes": peak, "peak_delta_bytes": peak - base,
+        "bytes_per_particle": (peak - base) / n_part,
+        "kernel_peak_delta_bytes": peak2 - base2,
+        "kernel_bytes_per_particle": (peak2 - base2) / n_part,
+        "peak_reset": reset_ok, "peak_before_reset_bytes": peak_before,
+    }
+
+
+def main(argv) -> None:
+    what = argv[0]
+    if what == "compile":
+        out = compile_times(argv[1])
+    elif what == "memory":
+        out = memory(argv[1], int(argv[2]), float(argv[3]))
+    else:
+        raise SystemExit(f"unknown worker task {what!r}; use compile or memory")
+    print(json.dumps(out))
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])

@@ -1,0 +1,61 @@
+"""Smoke test of the benchmark suite (benchmarks/): it runs, and its NumPy reference is
+the same method as sphconv's rk2.  No timing is asserted: the numbers depend on the
+machine and on whatever else runs on it.
+"""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import sphconv
+from sphconv.api import prepare
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/ is not installed
+from benchmarks import report  # noqa: E402
+from benchmarks import run as bench_run  # noqa: E402
+from benchmarks.numpy_ref import rk2_numpy  # noqa: E402
+
+
+@pytest.mark.parametrize("layout", ["cells", "nodes", "jittered", "random"])
+@pytest.mark.parametrize("eta", [1.0, 3.0, 5.0])
+def test_numpy_reference_equals_rk2(layout, eta):
+    # Bit-for-bit: the reference does the same operations in the same order (per-pair
+    # formula, terms in ascending j); any difference means it is not the same method.
+    n = 300
+    x, vol = sphconv.make_particles(layout, 0.0, 1.0, 1.0 / n, seed=3)
+    h = eta / n
+    f = np.cos(5 * x) + (x - 0.3) ** 3
+    res = sphconv.gradient("rk2", x, vol, f, h)
+    xx, vv, kern, qscale, norm, lo, hi = prepare(x, vol, h)
+    grad, cond, flag = rk2_numpy(xx, vv, f, h, lo, hi, qscale, norm, 1e12)
+    np.testing.assert_array_equal(flag, res.flag)
+    np.testing.assert_array_equal(grad, res.grad)  # NaN where flagged, in both
+    np.testing.assert_array_equal(cond, res.cond)
+
+
+def test_quick_core_on_tiny_sizes(tmp_path):
+    cfg = bench_run.tiny_config()
+    df = bench_run.run_suites(cfg, log=lambda msg: None, subprocesses=False)
+    assert set(df.suite) == {"ratio", "threads", "n_sweep"}
+    assert set(df[df.suite == "ratio"].method) == {"rk2", "sph", "rk2_numpy"}
+    sweep = df[df.suite == "n_sweep"]
+    assert set(sweep.method) == set(cfg["methods"])
+    assert set(sweep.n) == set(cfg["n_sweep"])
+    for col in ("time_median_s", "time_min_s", "time_max_s", "pairs_per_s", "repeats",
+                "cpu_model", "numba", "llvmlite", "numpy", "python", "threads"):
+        assert col in df.columns, col
+    timed = df[df.suite != "compile"]
+    assert (timed.time_min_s <= timed.time_median_s).all()
+    assert (timed.time_median_s <= timed.time_max_s).all()
+    assert (timed.n_pairs > 0).all()
+
+    bench_run.write(df, tmp_path, log=lambda msg: None)
+    for name in ("bench.csv", "bench.parquet", "targets.md", "time_vs_n.png",
+                 "threads_and_rates.png"):
+        assert (tmp_path / name).stat().st_size > 0, name
+    md = (tmp_path / "targets.md").read_text()
+    assert "| target | required | measured | met | shortfall |" in md
+    assert len(report.targets_rows(df)) >= 5
