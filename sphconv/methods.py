@@ -605,6 +605,175 @@ def _chol_solve(lower, rhs, out, n):
 
 
 @njit(cache=True, error_model="numpy")
+def _rkp_finish(acc, nm, nb, c0, c1, lo, hi, h, cond_limit, grad, cond, flag):
+    """Solve the moment systems of the chunk [c0, c1) from its accumulator rows.
+
+    The per-particle algorithm of ``_cholesky_inverse`` and ``_chol_solve`` (same
+    operations in the same order, so the same numbers), run for all particles of the
+    chunk at once: every loop over the particle index q is innermost, so it vectorises
+    and the dependent divisions of the triangular solves of different particles
+    overlap.  A particle whose factorisation meets a non-positive pivot is carried
+    along with NaNs and flagged singular, as in the scalar version.
+    Rows (stride _ROW): M_k at k, D_k at nm + k, F_k at 2 nm + k, G_k at 2 nm + nb + k.
+    """
+    cnt = uint64(c1 - c0)
+    L = np.zeros(nb * nb * _ROW)  # Cholesky factor, entry (r, c) in row r nb + c
+    V = np.empty(nb * nb * _ROW)  # inverse (for the condition number)
+    cv = np.empty(nb * _ROW)      # c = M^-1 e0
+    dv = np.empty(nb * _ROW)      # d = M^-1 F
+    w = np.empty(6 * _ROW)
+    t1 = w[:_ROW]
+    nrm = w[_ROW:2 * _ROW]
+    ninv = w[2 * _ROW:3 * _ROW]
+    hg = w[3 * _ROW:4 * _ROW]
+    t2 = w[4 * _ROW:5 * _ROW]
+    ok = np.ones(_ROW, dtype=np.bool_)
+    unb = uint64(nb)
+    rm = uint64(0)           # M_k row k
+    rd = uint64(nm)          # D_k
+    rf = uint64(2 * nm)      # F_k
+    rg = uint64(2 * nm + nb)  # G_k
+    for q in range(cnt):
+        nrm[q] = 0.0
+    for r in range(unb):
+        for q in range(cnt):
+            t1[q] = 0.0
+        for c in range(unb):
+            for q in range(cnt):
+                t1[q] += abs(acc[(rm + r + c) * _ROWU + q])
+        for q in range(cnt):
+            nrm[q] = max(nrm[q], t1[q])
+    # Cholesky: L L^T = M with M_rc = M_{r+c}
+    for k in range(unb):
+        for q in range(cnt):
+            t1[q] = acc[(rm + k + k) * _ROWU + q]
+        for m in range(k):
+            lkm = (k * unb + m) * _ROWU
+            for q in range(cnt):
+                t1[q] -= L[lkm + q] * L[lkm + q]
+        lkk = (k * unb + k) * _ROWU
+        for q in range(cnt):
+            ok[q] = ok[q] & (t1[q] > 0.0)
+            L[lkk + q] = np.sqrt(t1[q])
+        for r in range(k + 1, unb):
+            for q in range(cnt):
+                t2[q] = acc[(rm + r + k) * _ROWU + q]
+            for m in range(k):
+                lrm = (r * unb + m) * _ROWU
+                lkm = (k * unb + m) * _ROWU
+                for q in range(cnt):
+                    t2[q] -= L[lrm + q] * L[lkm + q]
+            lrk = (r * unb + k) * _ROWU
+            for q in range(cnt):
+                L[lrk + q] = t2[q] / L[lkk + q]
+    # inverse, column by column: solve L y = e_col, then L^T z = y
+    for col in range(unb):
+        for r in range(unb):
+            e = 1.0 if r == col else 0.0
+            for q in range(cnt):
+                t1[q] = e
+            for m in range(r):
+                lrm = (r * unb + m) * _ROWU
+                vmc = (m * unb + col) * _ROWU
+                for q in range(cnt):
+                    t1[q] -= L[lrm + q] * V[vmc + q]
+            lrr = (r * unb + r) * _ROWU
+            vrc = (r * unb + col) * _ROWU
+            for q in range(cnt):
+                V[vrc + q] = t1[q] / L[lrr + q]
+        for r in range(unb - 1, -1, -1):
+            vrc = (r * unb + col) * _ROWU
+            for q in range(cnt):
+                t1[q] = V[vrc + q]
+            for m in range(r + 1, unb):
+                lmr = (m * unb + r) * _ROWU
+                vmc = (m * unb + col) * _ROWU
+                for q in range(cnt):
+                    t1[q] -= L[lmr + q] * V[vmc + q]
+            lrr = (r * unb + r) * _ROWU
+            for q in range(cnt):
+                V[vrc + q] = t1[q] / L[lrr + q]
+    for q in range(cnt):
+        ninv[q] = 0.0
+    for r in range(unb):
+        for q in range(cnt):
+            t1[q] = 0.0
+        for c in range(unb):
+            vrc = (r * unb + c) * _ROWU
+            for q in range(cnt):
+                t1[q] += abs(V[vrc + q])
+        for q in range(cnt):
+            ninv[q] = max(ninv[q], t1[q])
+    # c = M^-1 e0 and d = M^-1 F (as _chol_solve), then the gradient
+    for out, first, rhs_row in ((cv, True, rf), (dv, False, rf)):
+        for r in range(unb):
+            if first:
+                e = 1.0 if r == 0 else 0.0
+                for q in range(cnt):
+                    t1[q] = e
+            else:
+                for q in range(cnt):
+                    t1[q] = acc[(rhs_row + r) * _ROWU + q]
+            for m in range(r):
+                lrm = (r * unb + m) * _ROWU
+                om = m * _ROWU
+                for q in range(cnt):
+                    t1[q] -= L[lrm + q] * out[om + q]
+            lrr = (r * unb + r) * _ROWU
+            orr = r * _ROWU
+            for q in range(cnt):
+                out[orr + q] = t1[q] / L[lrr + q]
+        for r in range(unb - 1, -1, -1):
+            orr = r * _ROWU
+            for q in range(cnt):
+                t1[q] = out[orr + q]
+            for m in range(r + 1, unb):
+                lmr = (m * unb + r) * _ROWU
+                om = m * _ROWU
+                for q in range(cnt):
+                    t1[q] -= L[lmr + q] * out[om + q]
+            lrr = (r * unb + r) * _ROWU
+            for q in range(cnt):
+                out[orr + q] = t1[q] / L[lrr + q]
+    # h grad = c.(G + k F_{k-1}) - c.(T d), T_rc = (r+c) M_{r+c-1} + D_{r+c}
+    for q in range(cnt):
+        hg[q] = 0.0
+    for r in range(unb):
+        for q in range(cnt):
+            t1[q] = 0.0
+        for c in range(unb):
+            k = r + c
+            rk = (rd + k) * _ROWU
+            dc = c * _ROWU
+            if k > 0:
+                fk = float(k)
+                rk1 = (rm + k - uint64(1)) * _ROWU
+                for q in range(cnt):
+                    t = acc[rk + q] + fk * acc[rk1 + q]
+                    t1[q] += t * dv[dc + q]
+            else:
+                for q in range(cnt):
+                    t = acc[rk + q] + 0.0
+                    t1[q] += t * dv[dc + q]
+        cr = r * _ROWU
+        gr = (rg + r) * _ROWU
+        for q in range(cnt):
+            hg[q] += cv[cr + q] * (acc[gr + q] - t1[q])
+        if r > 0:
+            fr = float(r)
+            f1 = (rf + r - uint64(1)) * _ROWU
+            for q in range(cnt):
+                hg[q] += cv[cr + q] * fr * acc[f1 + q]
+    for q in range(cnt):
+        i = uint64(c0) + q
+        ci = nrm[q] * ninv[q] if ok[q] else np.inf
+        fl = _flag(_few(lo, hi, i, nb), not ok[q], ci > cond_limit)
+        cond[i] = ci
+        flag[i] = fl
+        grad[i] = hg[q] / h if fl == FLAG_OK else np.nan
+
+
+@njit(cache=True, error_model="numpy")
 def _rkp_chunk(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag,
                c0, c1):
     p = order
@@ -677,72 +846,7 @@ def _rkp_chunk(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad,
                 for t in range(cnt):
                     pw[t] *= ts[t]
         i0 = i1
-    mom = np.empty(nm)
-    dmom = np.empty(nm)
-    fm = np.empty(nb)
-    gm = np.empty(nb)
-    mat = np.empty((nb, nb))
-    lower = np.zeros((nb, nb))
-    inv = np.empty((nb, nb))
-    e0 = np.empty(nb)
-    cvec = np.empty(nb)
-    dvec = np.empty(nb)
-    for i in range(c0, c1):
-        q = i - c0
-        for k in range(nm):
-            mom[k] = acc[k * _ROW + q]
-            dmom[k] = acc[(nm + k) * _ROW + q]
-        for k in range(nb):
-            fm[k] = acc[(2 * nm + k) * _ROW + q]
-            gm[k] = acc[(2 * nm + nb + k) * _ROW + q]
-        nrm = 0.0
-        for r in range(nb):
-            rowsum = 0.0
-            for c in range(nb):
-                mat[r, c] = mom[r + c]
-                rowsum += abs(mom[r + c])
-            nrm = max(nrm, rowsum)
-        ok = _cholesky_inverse(mat, lower, inv, nb)
-        if ok:
-            ninv = 0.0
-            for r in range(nb):
-                rowsum = 0.0
-                for c in range(nb):
-                    rowsum += abs(inv[r, c])
-                ninv = max(ninv, rowsum)
-            cond[i] = nrm * ninv
-        else:
-            cond[i] = np.inf
-        if _few(lo, hi, i, nb):
-            flag[i] = FLAG_FEW
-        elif not ok:
-            flag[i] = FLAG_SINGULAR
-        elif cond[i] > cond_limit:
-            flag[i] = FLAG_ILLCOND
-        else:
-            flag[i] = FLAG_OK
-        if flag[i] != FLAG_OK:
-            grad[i] = np.nan
-            continue
-        # c = M^-1 e0 and d = M^-1 F by triangular solves with the Cholesky factor, then
-        # h grad = c.(G + k F_{k-1}) - c.(T d) (T is symmetric, so dc.F = -c.(T d)).
-        # Applying the explicit inverse twice (dc = -M^-1 T c) would grow round-off like
-        # cond^2 eps; this keeps it at cond eps (tests/test_methods.py, clustered layouts).
-        for r in range(nb):
-            e0[r] = 1.0 if r == 0 else 0.0
-        _chol_solve(lower, e0, cvec, nb)
-        _chol_solve(lower, fm, dvec, nb)
-        hg = 0.0
-        for r in range(nb):
-            accum = 0.0
-            for c in range(nb):
-                k = r + c
-                t = dmom[k] + (k * mom[k - 1] if k > 0 else 0.0)
-                accum += t * dvec[c]
-            hg += cvec[r] * (gm[r] - accum)
-            if r > 0:
-                hg += cvec[r] * r * fm[r - 1]
-        grad[i] = hg / h
+    _rkp_finish(acc, nm, nb, c0, c1, lo, hi, h, cond_limit, grad, cond, flag)
 
 
 @njit(parallel=True, cache=True, error_model="numpy")
