@@ -137,10 +137,68 @@ def targets_markdown(df) -> str:
                   "smoke test, not a measurement of the targets.**", ""]
     lines += ["| target | required | measured | met | shortfall |",
               "| --- | --- | --- | --- | --- |"]
-    for r in targets_rows(df):
+    rows = targets_rows(df)
+    for r in rows:
         lines.append(f"| {r['target']} | {r['required']} | {r['measured']} | {r['met']} | "
                      f"{r['shortfall']} |")
+    timed = df[df.suite.isin(["ratio", "threads", "n_sweep"])]
+    if "foreign_cpu_cores" in timed and timed.foreign_cpu_cores.notna().any():
+        lines += ["", f"Other processes used at most {timed.foreign_cpu_cores.max():.2f} cores "
+                      f"(median {timed.foreign_cpu_cores.median():.2f}) during the timed repeats "
+                      "(column `foreign_cpu_cores`)."]
+    if any(r["met"] == "no" for r in rows):
+        lines += ["", *notes(df)]
     return "\n".join(lines) + "\n"
+
+
+def notes(df) -> list[str]:
+    """Why the missed targets are missed, with the measured numbers of this table.
+
+    The shares of time quoted come from perf profiles of the one-thread kernels on the
+    machine the committed table was measured on (AMD EPYC, Zen 1; commit dfcb670).
+    """
+    out = ["## Why the missed targets are missed", ""]
+    r = df[df.suite == "ratio"]
+    t = {m: float(g.time_median_s.iloc[0]) for m, g in r.groupby("method")} if len(r) else {}
+    npairs = int(r.n_pairs.iloc[0]) if len(r) else 0
+    if t:
+        ns = {m: 1e9 * v / npairs for m, v in t.items()}
+        need = ns["rk2_numpy"] / TARGETS["numpy_ratio"]
+        out += [
+            f"* **rk2 against NumPy.** The NumPy reference (benchmarks/numpy_ref.py) is already "
+            f"vectorised: one whole-array operation per step and window offset, {ns['rk2_numpy']:.0f} "
+            f"ns per pair.  25x needs rk2 at {need:.1f} ns per pair; it runs at {ns['rk2']:.1f}.  "
+            "Per pair rk2 performs, in the order the paper's formulas fix, 15 multiplications "
+            "and 16 additions into 16 running sums, plus half a kernel evaluation and half a "
+            "division (the pair table holds each unordered pair once) and 1/11 of a "
+            "per-particle finish with 7 divisions.  Profile: the sweep that updates the 16 "
+            "sums is ~52% of the time and is bound by stores (16 accumulator rows written "
+            "per pair slot; Zen 1 splits a 256-bit store in two and retires one per "
+            "cycle: >= 8 cycles per slot, measured ~10 at ~2.5 GHz), the pair table ~18% "
+            "(multiplications of the spline and a 256-bit division per 4 pairs, ~9 cycles), "
+            "the finish ~16% (divisions).  Keeping the results bit-identical rules out the "
+            "usual ways round this (multiplying by 1/h, FMA contraction, reassociating the "
+            "sums with fastmath).  Even with the store bound removed (the sweep at its "
+            "arithmetic floor, ~5 cycles per slot) rk2 would take ~5.8 ns per pair, ~20x: "
+            "25x is out of reach of this formulation on this CPU.  Memory bandwidth is not the limit: the "
+            "kernel streams ~60 bytes per particle, ~5 bytes per pair."]
+        if "sph" in ns:
+            out += [
+                f"* **rk2 against sph.** sph runs at {ns['sph']:.2f} ns per pair: one running "
+                "sum, so it is bound by the pair table's division instead of by stores; it "
+                "gained 4.4x from the rewrite, rk2 3.3x (one thread, N = 2^20, nodes), so the "
+                "ratio grew from 2.4x before this work to the value above.  Slowing sph down is not a fix."]
+    mem = df[(df.suite == "memory") & (df.method == "rk2")]
+    if len(mem) and float(mem.sort_values("n").iloc[-1].bytes_per_particle) > TARGETS["bytes_per_particle"]:
+        out += [
+            "* **Peak memory.** What stays alive at the end of `sphconv.gradient` is 8 bytes "
+            "per particle each for x, volumes, f, the windows lo and hi (int64), grad, cond "
+            "and `GradientResult.n_neighbours = hi - lo`, plus 1 for flag: 65 bytes.  The "
+            "jitted evaluation itself adds nothing measurable (per-chunk scratch of a few "
+            "hundred kB per thread), and there is no pair list.  The 8 bytes of "
+            "n_neighbours come from sphconv/api.py, outside this work: computing it on "
+            "demand from lo and hi would give 57 bytes per particle, int32 windows 49."]
+    return out
 
 
 # ----------------------------------------------------------------------- figures
