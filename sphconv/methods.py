@@ -40,7 +40,11 @@ receives its terms in ascending j, with the same floating-point operations as th
 per-pair formula ``_pair``, so the results are bit-identical to a plain double loop
 over the window; slots outside a particle's window add an exact zero (accumulators
 start at +0.0 and so never become -0.0).  The per-particle finish is written
-branch-free so that it vectorises too.
+branch-free so that it vectorises too; for the rk_p family ``_rkp_finish`` runs the
+small Cholesky solves of ``_cholesky_inverse`` and ``_chol_solve`` (kept as the
+per-particle reference) for a whole chunk at once.  Chunks are 256 particles (512 for
+the one-accumulator sph and sph_diff).  Scratch is per chunk and O(chunk x window):
+no pair list, nothing of size N beyond the arguments.
 
 To add a method: write its jitted kernel with the shared signature (usually an
 ``_acc_*`` function for ``_sweep`` and a finish loop) and add one ``Method`` entry
@@ -560,7 +564,10 @@ def rk2_kernel(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad,
 
 @njit
 def _cholesky_inverse(mat, lower, inv, n):
-    """Invert the SPD n x n ``mat`` into ``inv`` via Cholesky; False if a pivot <= 0."""
+    """Invert the SPD n x n ``mat`` into ``inv`` via Cholesky; False if a pivot <= 0.
+
+    The per-particle reference of ``_rkp_finish``, which runs these steps for a chunk.
+    """
     for k in range(n):
         acc = mat[k, k]
         for m in range(k):
@@ -591,7 +598,8 @@ def _cholesky_inverse(mat, lower, inv, n):
 
 @njit(cache=True, error_model="numpy")
 def _chol_solve(lower, rhs, out, n):
-    """Solve (L L^T) out = rhs with the lower Cholesky factor L."""
+    """Solve (L L^T) out = rhs with the lower Cholesky factor L (reference of
+    ``_rkp_finish``, like ``_cholesky_inverse``)."""
     for r in range(n):
         acc = rhs[r]
         for m in range(r):
