@@ -18,7 +18,7 @@ test: $(STAMP)
 	$(BIN)/python -m pytest -q
 
 paper: $(STAMP)
-	$(BIN)/sphconv run configs/paper.toml
+	$(BIN)/sphconv run configs/paper.toml --threads 1
 	$(BIN)/sphconv plot results/paper --format png --format pdf
 	$(BIN)/sphconv check results/paper --report results/paper/report.md
 	$(BIN)/python -m sphconv.readme
