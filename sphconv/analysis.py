@@ -222,15 +222,19 @@ def fit_loglog(dx, value, confidence: float = CONFIDENCE) -> dict:
 
 def read_cases(results_dir) -> pd.DataFrame:
     """The cases table of a results folder (parquet preferred, csv otherwise)."""
-    root = Path(results_dir)
-    if (root / "cases.parquet").exists():
-        df = pd.read_parquet(root / "cases.parquet")
-    elif (root / "cases.csv").exists():
-        df = pd.read_csv(root / "cases.csv")
-    else:
-        from .errors import UserError
+    from .errors import UserError
 
+    root = Path(results_dir)
+    path = root / "cases.parquet"
+    if not path.exists():
+        path = root / "cases.csv"
+    if not path.exists():
         raise UserError(f"{root}: no cases.parquet or cases.csv; run `sphconv run` first")
+    try:
+        df = pd.read_parquet(path) if path.suffix == ".parquet" else pd.read_csv(path)
+    except Exception as e:  # pyarrow and pandas raise several types for a damaged file
+        raise UserError(f"{path} is unreadable ({e}); run `sphconv run CONFIG` again to "
+                        "rewrite it from the cache") from None
     if "message" in df.columns:
         df["message"] = df["message"].astype(object).where(df["message"].notna(), "").astype(str)
     if "status" in df.columns:
