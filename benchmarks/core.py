@@ -34,13 +34,9 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
+    from sphconv.store import _cpu_model  # one reader of /proc/cpuinfo for both
+
+    return _cpu_model()
 
 
 def git_commit() -> str:
