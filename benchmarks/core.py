@@ -6,7 +6,7 @@ Everything here returns plain dicts (one per table row); ``run.py`` orchestrates
 * a *case* is ``(method, kernel, layout, eta, n)``: ``n`` particles of the layout on
   [0, 1] with ``dx = 1 / n`` (cells: exactly n particles), ``h = eta dx``, field
   ``f = sin(2 pi x) + x^3``;
-* the timed call is the jitted gradient kernel alone (``Method.kernel`` on arrays
+* the timed call is the jitted gradient kernel alone (``Method.routine`` on arrays
   prepared once by ``sphconv.api.prepare``), outputs preallocated;
 * ``n_pairs = sum(hi - lo)``: ordered (i, j) pairs evaluated, the particle itself
   included;
@@ -174,7 +174,7 @@ def make_case(layout: str, eta: float, n: int, kernel: str = "cubic_spline"):
 
 def call(method, c, cond_limit=1e12):
     """One evaluation of ``method`` (a sphconv Method) on the prepared case ``c``."""
-    method.kernel(c["x"], c["vol"], c["f"], c["h"], c["kid"], c["qscale"], c["norm"],
+    method.routine(c["x"], c["vol"], c["f"], c["h"], c["kid"], c["qscale"], c["norm"],
                   c["lo"], c["hi"], method.order, cond_limit, c["grad"], c["cond"],
                   c["flag"])
 

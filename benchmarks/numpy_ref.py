@@ -3,7 +3,7 @@
 It is written the way one would write the method in NumPy without Numba: no Python
 loop over particles, one loop over the window offset k (``j = lo + k``), every step
 a whole-array operation over all particles.  It performs the same floating-point
-operations in the same order as ``sphconv.methods.rk2_kernel`` (the per-pair formula
+operations in the same order as ``sphconv.methods.rk2_routine`` (the per-pair formula
 ``_pair``, terms summed in ascending j, masked slots adding an exact zero), so its
 results are bit-identical to sphconv's, which is what ``tests/test_bench_smoke.py``
 checks.  Only the cubic spline is implemented (the paper's kernel).

@@ -59,10 +59,10 @@ def compile_times(method: str) -> dict:
     g = np.empty(x.size)
     c = np.empty(x.size)
     fl = np.empty(x.size, dtype=np.int8)
-    meth.kernel(xx, vv, np.sin(xx), 3e-3, kern.kid, qscale, norm, lo, hi, meth.order, 1e12,
+    meth.routine(xx, vv, np.sin(xx), 3e-3, kern.kid, qscale, norm, lo, hi, meth.order, 1e12,
                 g, c, fl)
     t3 = time.perf_counter()
-    stats = meth.kernel.stats
+    stats = meth.routine.stats
     return {
         "import_s": t1 - t0, "windows_first_call_s": t2 - t1, "first_call_s": t3 - t2,
         "cache_hits": int(sum(stats.cache_hits.values())),
@@ -103,7 +103,7 @@ def memory(method: str, n: int, eta: float) -> dict:
     fl[:] = 0
     reset_ok = _reset_peak() and reset_ok
     base2 = _status("VmRSS")
-    meth.kernel(xx, vv, f, h, kern.kid, qscale, norm, lo, hi, meth.order, 1e12, g, c, fl)
+    meth.routine(xx, vv, f, h, kern.kid, qscale, norm, lo, hi, meth.order, 1e12, g, c, fl)
     peak2 = _status("VmHWM")
     return {
         "n": n_part, "n_pairs": n_pairs, "rss_baseline_bytes": base,

@@ -102,10 +102,10 @@ def bind(method, prepared, f, h, cond_limit=DEFAULT_COND_LIMIT):
     res = GradientResult(np.empty(n), np.empty(n), np.empty(n, dtype=np.int8), hi - lo)
     args = (x, volume, f, float(h), kern.kid, qscale, norm, lo, hi, meth.order,
             float(cond_limit), res.grad, res.cond, res.flag)
-    kernel = meth.kernel
+    routine = meth.routine
 
     def call():
-        kernel(*args)
+        routine(*args)
 
     return call, res
 

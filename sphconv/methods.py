@@ -283,7 +283,7 @@ def _sph_chunk(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad,
 
 
 @njit(parallel=True, cache=True, error_model="numpy")
-def sph_kernel(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag):
+def sph_routine(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag):
     n = x.size
     for c in prange((n + _LIGHT - 1) // _LIGHT):
         c0, c1 = _chunk(n, c, _LIGHT)
@@ -301,7 +301,7 @@ def _sph_diff_chunk(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, 
 
 
 @njit(parallel=True, cache=True, error_model="numpy")
-def sph_diff_kernel(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag):
+def sph_diff_routine(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag):
     n = x.size
     for c in prange((n + _LIGHT - 1) // _LIGHT):
         c0, c1 = _chunk(n, c, _LIGHT)
@@ -336,7 +336,7 @@ def _kgc_chunk(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad,
 
 
 @njit(parallel=True, cache=True, error_model="numpy")
-def kgc_kernel(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag):
+def kgc_routine(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag):
     """Eqs 4-6: L_i = (sum V (x_j - x_i) dW)^-1, grad = L sum V (f_j - f_i) dW."""
     n = x.size
     for c in prange((n + _CHUNK - 1) // _CHUNK):
@@ -380,7 +380,7 @@ def _cgck_chunk(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad
 
 
 @njit(parallel=True, cache=True, error_model="numpy")
-def cgck_kernel(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag):
+def cgck_routine(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag):
     """Eqs 7-12: L-corrected gradient of the Shepard kernel, summing f_j (eq. 12)."""
     n = x.size
     for c in prange((n + _CHUNK - 1) // _CHUNK):
@@ -445,7 +445,7 @@ def _rk1_chunk(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad,
 
 
 @njit(parallel=True, cache=True, error_model="numpy")
-def rk1_kernel(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag):
+def rk1_routine(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag):
     """Eqs 13-15, W1 = alpha (1 + beta s) W, differentiated with the full chain rule."""
     n = x.size
     for c in prange((n + _CHUNK - 1) // _CHUNK):
@@ -550,7 +550,7 @@ def _rk2_chunk(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad,
 
 
 @njit(parallel=True, cache=True, error_model="numpy")
-def rk2_kernel(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag):
+def rk2_routine(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag):
     """Eqs 16-19 with the errata of NOTES.md: W2 = alpha' (1 + beta' s + gamma' s^2) W."""
     n = x.size
     for c in prange((n + _CHUNK - 1) // _CHUNK):
@@ -858,7 +858,7 @@ def _rkp_chunk(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad,
 
 
 @njit(parallel=True, cache=True, error_model="numpy")
-def rkp_kernel(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag):
+def rkp_routine(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag):
     """Reproducing kernel of order p: W~ = W sum_k c_k s^k with sum V s^m W~ = delta_m0.
 
     c = M^-1 e0 and h dc/dx = -M^-1 T c, with M_mk = M_{m+k}, T_mk = (m+k) M_{m+k-1}
@@ -885,7 +885,7 @@ class Method:
     """
 
     name: str
-    kernel: object
+    routine: object
     equation: str
     degree: int
     min_neighbours: int
@@ -896,7 +896,7 @@ class Method:
 
 def _rk_solved(p: int) -> Method:
     return Method(
-        f"rk{p}" if p not in (1, 2) else f"rk{p}_solve", rkp_kernel,
+        f"rk{p}" if p not in (1, 2) else f"rk{p}_solve", rkp_routine,
         "NOTES.md: sum_j V_j r^k W~_j = delta_k0, k <= p", p, p + 1, p,
         f"reproducing kernel of order {p}, from the (p+1)x(p+1) moment system", "solve")
 
@@ -904,16 +904,16 @@ def _rk_solved(p: int) -> Method:
 METHODS: dict[str, Method] = {
     m.name: m
     for m in (
-        Method("sph", sph_kernel, "eq. 3b", -1, 1, 0, "plain SPH gradient, no correction", "plain"),
-        Method("sph_diff", sph_diff_kernel, "eq. 6 with L = 1", 0, 1, 0,
+        Method("sph", sph_routine, "eq. 3b", -1, 1, 0, "plain SPH gradient, no correction", "plain"),
+        Method("sph_diff", sph_diff_routine, "eq. 6 with L = 1", 0, 1, 0,
                "difference form sum V (f_j - f_i) grad W", "plain"),
-        Method("kgc", kgc_kernel, "eqs. 4-6", 1, 2, 0,
+        Method("kgc", kgc_routine, "eqs. 4-6", 1, 2, 0,
                "corrected kernel gradient L grad W, difference form", "closed"),
-        Method("cgck", cgck_kernel, "eqs. 7-12", 1, 2, 0,
+        Method("cgck", cgck_routine, "eqs. 7-12", 1, 2, 0,
                "corrected gradient of the Shepard-corrected kernel (Bonet and Lok)", "closed"),
-        Method("rk1", rk1_kernel, "eqs. 13-15", 1, 2, 1,
+        Method("rk1", rk1_routine, "eqs. 13-15", 1, 2, 1,
                "gradient of the first-order corrected kernel W1 (paper's closed form)", "closed"),
-        Method("rk2", rk2_kernel, "eqs. 16-19 (errata applied)", 2, 3, 2,
+        Method("rk2", rk2_routine, "eqs. 16-19 (errata applied)", 2, 3, 2,
                "gradient of the second-order corrected kernel W2 (paper's closed form)", "closed"),
         *(_rk_solved(p) for p in range(MAX_ORDER + 1)),
     )
