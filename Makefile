@@ -4,8 +4,11 @@ PYTHON ?= python3
 VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-stamp
+# The core reference tests, also run as plain Python (NUMBA_DISABLE_JIT=1) so the
+# pure-Python path of every jitted routine is checked too.
+NOJIT_TESTS ?= tests/test_reference.py tests/test_kernels.py tests/test_neighbours.py
 
-.PHONY: install test paper stress bench clean
+.PHONY: install test test-fast test-nojit paper stress bench clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -14,8 +17,17 @@ $(STAMP): pyproject.toml
 
 install: $(STAMP)
 
+# The full suite (what CI runs), then the core tests without the JIT.
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
+	$(MAKE) --no-print-directory test-nojit
+
+# The edit loop: unit tests only (no whole studies, no worker processes).
+test-fast: $(STAMP)
+	$(BIN)/python -m pytest -q -m "not slow"
+
+test-nojit: $(STAMP)
+	NUMBA_DISABLE_JIT=1 $(BIN)/python -m pytest -q -p no:cacheprovider $(NOJIT_TESTS)
 
 paper: $(STAMP)
 	$(BIN)/sphconv run configs/paper.toml --threads 1
@@ -32,5 +44,10 @@ bench: $(STAMP)
 	$(BIN)/python -m benchmarks.run
 	$(BIN)/python -m sphconv.readme
 
+# Removes the environment, the scratch results and Numba's compiled cache (the *.nbi
+# index and *.nbc code files beside the sources, and NUMBA_CACHE_DIR if it is set).
 clean:
-	rm -rf $(VENV) results/smoke results/paper-quick .pytest_cache
+	rm -rf $(VENV) results/smoke results/paper-quick results/bench/quick .pytest_cache .hypothesis
+	find sphconv benchmarks tests -name '*.nbi' -delete -o -name '*.nbc' -delete
+	find sphconv benchmarks tests -name __pycache__ -type d -empty -delete
+	$(if $(NUMBA_CACHE_DIR),rm -rf "$(NUMBA_CACHE_DIR)")

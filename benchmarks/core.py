@@ -6,8 +6,8 @@ Everything here returns plain dicts (one per table row); ``run.py`` orchestrates
 * a *case* is ``(method, kernel, layout, eta, n)``: ``n`` particles of the layout on
   [0, 1] with ``dx = 1 / n`` (cells: exactly n particles), ``h = eta dx``, field
   ``f = sin(2 pi x) + x^3``;
-* the timed call is the jitted gradient kernel alone (``Method.routine`` on arrays
-  prepared once by ``sphconv.api.prepare``), outputs preallocated;
+* the timed call is the jitted gradient routine alone (``sphconv.api.evaluate_into`` on
+  a ``Prepared`` built once by ``sphconv.prepare``), outputs preallocated;
 * ``n_pairs = sum(hi - lo)``: ordered (i, j) pairs evaluated, the particle itself
   included;
 * a timing is the median of ``repeats`` wall-clock runs (``time.perf_counter``) after
@@ -23,9 +23,13 @@ import platform
 import subprocess
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
+from sphconv import machine
+from sphconv.api import GradientResult, Prepared, evaluate_into
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -33,30 +37,26 @@ ROOT = Path(__file__).resolve().parents[1]
 # ------------------------------------------------------------------ provenance
 
 
-def cpu_model() -> str:
-    from sphconv.store import _cpu_model  # one reader of /proc/cpuinfo for both
-
-    return _cpu_model()
-
-
 def git_commit() -> str:
-    try:
-        rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT,
-                             capture_output=True, text=True, timeout=10).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--", "sphconv"], cwd=ROOT,
-                               capture_output=True, text=True, timeout=10).stdout.strip()
-        return rev + ("+dirty" if dirty else "")
-    except (OSError, subprocess.SubprocessError):
+    """Short hash of HEAD, "+dirty" when sphconv/ has uncommitted changes; "unknown"
+    without git."""
+    commit, dirty = machine.git_info("sphconv")
+    if commit is None:
         return "unknown"
+    return commit[:7] + ("+dirty" if dirty else "")
 
 
 def machine_info() -> dict:
-    """Columns shared by every row: machine, versions, threading."""
+    """Columns shared by every row: machine, instruction sets, versions, threading.
+
+    The values come from ``sphconv.machine``, the readers every manifest uses; the
+    column names are the benchmark table's own (``cpu_model``, ``n_cpus``, ...).
+    """
     import llvmlite
     import numba
 
     return {
-        "cpu_model": cpu_model(),
+        "cpu_model": machine.cpu_model(),
         "n_cpus": os.cpu_count(),
         "python": platform.python_version(),
         "numpy": np.__version__,
@@ -65,20 +65,21 @@ def machine_info() -> dict:
         "numba_max_threads": numba.config.NUMBA_NUM_THREADS,
         "threading_layer": _threading_layer(),
         "git_commit": git_commit(),
+        "cpu_flags": machine.cpu_flags(),
+        **machine.numpy_simd(),
+        "libc": machine.libc(),
     }
 
 
 def _threading_layer() -> str:
-    import numba
-
-    try:
-        return numba.threading_layer()
-    except ValueError:  # no parallel function has run yet
+    """Numba's threading layer; runs a tiny parallel case first if none has run yet."""
+    layer = machine.threading_layer()
+    if layer is None:
         from sphconv.methods import METHODS
 
-        prep = make_case("cells", 1.0, 64)
-        call(METHODS["sph"], prep)
-        return numba.threading_layer()
+        call(METHODS["sph"], make_case("cells", 1.0, 64))
+        layer = machine.threading_layer()
+    return layer
 
 
 def load_average() -> float:
@@ -153,30 +154,39 @@ def field(x):
     return np.sin(2.0 * np.pi * x) + x ** 3
 
 
-def make_case(layout: str, eta: float, n: int, kernel: str = "cubic_spline"):
-    """Particles, windows and buffers of a case: a dict the timed call reads."""
+@dataclass(frozen=True)
+class BenchCase:
+    """A prepared case and its preallocated outputs: what the timed call reads."""
+
+    prepared: Prepared
+    f: np.ndarray
+    out: GradientResult
+    layout: str
+    eta: float
+    kernel: str
+
+    @property
+    def n(self) -> int:
+        return self.prepared.n
+
+    @property
+    def n_pairs(self) -> int:
+        return self.prepared.neighbours.n_pairs
+
+
+def make_case(layout: str, eta: float, n: int, kernel: str = "cubic_spline") -> BenchCase:
+    """Particles, windows and buffers of a case, prepared by ``sphconv.prepare``."""
     import sphconv
-    from sphconv.api import prepare
 
     dx = 1.0 / n
     x, vol = sphconv.make_particles(layout, 0.0, 1.0, dx)
-    h = eta * dx
-    xx, vv, kern, qscale, norm, lo, hi = prepare(x, vol, h, kernel)
-    return {
-        "x": xx, "vol": vv, "f": field(xx), "h": float(h), "kid": kern.kid,
-        "qscale": qscale, "norm": norm, "lo": lo, "hi": hi,
-        "grad": np.empty(xx.size), "cond": np.empty(xx.size),
-        "flag": np.empty(xx.size, dtype=np.int8),
-        "n": int(xx.size), "n_pairs": int(np.sum(hi - lo)), "layout": layout,
-        "eta": float(eta), "kernel": kernel,
-    }
+    prep = sphconv.prepare(x, vol, eta * dx, kernel)
+    return BenchCase(prep, field(prep.x), prep.new_result(), layout, float(eta), kernel)
 
 
-def call(method, c, cond_limit=1e12):
+def call(method, c: BenchCase, cond_limit=1e12):
     """One evaluation of ``method`` (a sphconv Method) on the prepared case ``c``."""
-    method.routine(c["x"], c["vol"], c["f"], c["h"], c["kid"], c["qscale"], c["norm"],
-                  c["lo"], c["hi"], method.order, cond_limit, c["grad"], c["cond"],
-                  c["flag"])
+    evaluate_into(c.prepared, method, c.f, cond_limit, c.out)
 
 
 # --------------------------------------------------------------------- timing

@@ -3,10 +3,14 @@
 It is written the way one would write the method in NumPy without Numba: no Python
 loop over particles, one loop over the window offset k (``j = lo + k``), every step
 a whole-array operation over all particles.  It performs the same floating-point
-operations in the same order as ``sphconv.methods.rk2_routine`` (the per-pair formula
-``_pair``, terms summed in ascending j, masked slots adding an exact zero), so its
-results are bit-identical to sphconv's, which is what ``tests/test_bench_smoke.py``
-checks.  Only the cubic spline is implemented (the paper's kernel).
+operations in the same order as ``sphconv.methods.rk2_routine`` (per pair s, w and dw
+as the routine computes them, terms summed in ascending j, masked slots adding an exact
+zero), so its results are bit-identical to sphconv's, which is what
+``tests/test_bench_smoke.py`` checks.  Only the cubic spline is implemented (the
+paper's kernel).
+
+It repeats the rk2 formulas on purpose, sharing no code with sphconv's: a reference
+that imported sphconv's finish could not catch a mistake in it.
 
 Memory: a few arrays of N floats per live temporary (no N x window matrix).
 """
@@ -42,6 +46,12 @@ def rk2_numpy(x, vol, f, h, lo, hi, qscale=1.0, norm=2.0 / 3.0, cond_limit=1e12)
     x = np.asarray(x, dtype=np.float64)
     vol = np.asarray(vol, dtype=np.float64)
     f = np.asarray(f, dtype=np.float64)
+    acc = _sums(x, vol, f, h, lo, hi, qscale, norm)
+    return _finish(acc, lo, hi, h, cond_limit)
+
+
+def _sums(x, vol, f, h, lo, hi, qscale, norm):
+    """The 16 running sums (moments M, D and field sums F, G) of every particle, shape (16, n)."""
     n = x.size
     width = int((hi - lo).max()) if n else 0
     acc = np.zeros((16, n))
@@ -78,6 +88,17 @@ def rk2_numpy(x, vol, f, h, lo, hi, qscale=1.0, norm=2.0 / 3.0, cond_limit=1e12)
         g0 += fj * b
         g1 += fj * b1
         g2 += fj * b2
+    return acc
+
+
+def _finish(acc, lo, hi, h, cond_limit):
+    """Condition number, flag and gradient of every particle from its sums.
+
+    A deliberate twin of the finish of ``sphconv.methods.rk2_routine`` (the duplicates
+    report pairs them): the same formulas, written again as whole-array NumPy so that this
+    module stays an independent reference that shares no code with what it checks.
+    """
+    m0, m1, m2, m3, m4, d0, d1, d2, d3, d4, f0, f1, f2, g0, g1, g2 = acc
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         # 1-norm condition number of the 3x3 Hankel moment matrix (methods._cond1_sym3)
         c00 = m2 * m4 - m3 * m3

@@ -205,96 +205,112 @@ def notes(df) -> list[str]:
 
 
 def figures(df, out: Path) -> list[Path]:
+    """Draw every figure whose suite is in ``df`` into ``out``; return the files written."""
     import matplotlib
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     out = Path(out)
     made = []
-
-    d = df[df.suite == "n_sweep"]
-    if len(d):
-        etas = sorted(set(d.eta))
-        fig, axes = plt.subplots(1, len(etas), figsize=(5 * len(etas), 4), squeeze=False)
-        for ax, eta in zip(axes[0], etas):
-            for method, g in d[d.eta == eta].groupby("method", sort=False):
-                g = g.sort_values("n")
-                ax.errorbar(g.n, g.time_median_s, yerr=[g.time_median_s - g.time_min_s,
-                                                         g.time_max_s - g.time_median_s],
-                            marker="o", ms=3, capsize=2, label=method)
-            ax.set(xscale="log", yscale="log", xlabel="N particles", ylabel="time [s]",
-                   title=f"gradient evaluation, eta={eta:g}, {int(d.threads.iloc[0])} threads")
-            ax.grid(True, which="both", alpha=0.3)
-            ax.legend(fontsize=7)
-        fig.tight_layout()
-        made.append(_save(fig, out / "time_vs_n.png"))
-
-        fig, ax = plt.subplots(figsize=(6, 4))
-        for method, g in d[d.eta == 3.0].groupby("method", sort=False):
-            g = g.sort_values("n")
-            ax.plot(g.n, g.pairs_per_s, marker="o", ms=3, label=method)
-        ax.set(xscale="log", yscale="log", xlabel="N particles",
-               ylabel="pair evaluations / s (all threads)", title="pair rate, eta=3")
-        ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=7)
-        fig.tight_layout()
-        made.append(_save(fig, out / "pair_rate_vs_n.png"))
-
-    th = df[df.suite == "threads"]
-    if len(th):
-        fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 4))
-        one = th[th.threads == 1]
-        ax1.bar(one.method, one.pairs_per_s_per_core)
-        for key, m in (("rate_sph", "sph"), ("rate_rk2", "rk2")):
-            if m in set(one.method):
-                ax1.axhline(TARGETS[key], ls="--", lw=1, color="k")
-                ax1.annotate(f"target {m}", (0, TARGETS[key]), fontsize=7)
-        ax1.set(yscale="log", ylabel="pair evaluations / s / core",
-                title=f"1 thread, N={_pow2(int(th.n.iloc[0]))}, eta=3")
-        ax1.tick_params(axis="x", rotation=45)
-        for method, g in th.groupby("method", sort=False):
-            ax2.plot(g.threads, g.speedup, marker="o", label=method)
-        tmax = int(th.threads.max())
-        ax2.plot([1, tmax], [1, tmax], "k:", lw=1, label="ideal")
-        ax2.axhline(TARGETS["thread_speedup"], ls="--", lw=1, color="k")
-        ax2.set(xlabel="threads", ylabel="speedup over 1 thread", title="thread scaling")
-        ax2.legend(fontsize=7)
-        fig.tight_layout()
-        made.append(_save(fig, out / "threads_and_rates.png"))
-
-    co = df[df.suite == "compile"]
-    if len(co):
-        fig, ax = plt.subplots(figsize=(6, 4))
-        xs = np.arange(len(co))
-        ax.bar(xs - 0.2, co.compile_s, width=0.4, label="cold (empty cache)")
-        ax.bar(xs + 0.2, co.cache_load_s, width=0.4, label="second process (cache)")
-        ax.set_xticks(xs, co.method, rotation=45)
-        ax.set(yscale="log", ylabel="first call [s]", title="compile time per method")
-        ax.legend(fontsize=7)
-        fig.tight_layout()
-        made.append(_save(fig, out / "compile.png"))
-
-    me = df[df.suite == "memory"]
-    if len(me):
-        fig, ax = plt.subplots(figsize=(6, 4))
-        for method, g in me.groupby("method"):
-            g = g.sort_values("n")
-            ax.plot(g.n, g.bytes_per_particle, marker="o", label=f"{method}: public pipeline")
-            ax.plot(g.n, g.kernel_bytes_per_particle, marker="s",
-                    label=f"{method}: jitted evaluation only")
-        ax.axhline(TARGETS["bytes_per_particle"], ls="--", color="k", lw=1, label="target")
-        ax.set(xscale="log", xlabel="N particles", ylabel="peak RSS above baseline / N [B]",
-               title="peak memory, eta=3")
-        ax.legend(fontsize=7)
-        fig.tight_layout()
-        made.append(_save(fig, out / "memory.png"))
+    sweep = df[df.suite == "n_sweep"]
+    if len(sweep):
+        made += [_fig_time_vs_n(sweep, out), _fig_pair_rate(sweep, out)]
+    drawers = (("threads", _fig_threads), ("compile", _fig_compile), ("memory", _fig_memory))
+    for suite, draw in drawers:
+        d = df[df.suite == suite]
+        if len(d):
+            made.append(draw(d, out))
     return made
 
 
-def _save(fig, path: Path) -> Path:
+def _fig_time_vs_n(d, out: Path) -> Path:
     import matplotlib.pyplot as plt
 
+    etas = sorted(set(d.eta))
+    fig, axes = plt.subplots(1, len(etas), figsize=(5 * len(etas), 4), squeeze=False)
+    for ax, eta in zip(axes[0], etas):
+        for method, g in d[d.eta == eta].groupby("method", sort=False):
+            g = g.sort_values("n")
+            ax.errorbar(g.n, g.time_median_s, yerr=[g.time_median_s - g.time_min_s,
+                                                     g.time_max_s - g.time_median_s],
+                        marker="o", ms=3, capsize=2, label=method)
+        ax.set(xscale="log", yscale="log", xlabel="N particles", ylabel="time [s]",
+               title=f"gradient evaluation, eta={eta:g}, {int(d.threads.iloc[0])} threads")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=7)
+    return _save(fig, out / "time_vs_n.png")
+
+
+def _fig_pair_rate(d, out: Path) -> Path:
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for method, g in d[d.eta == 3.0].groupby("method", sort=False):
+        g = g.sort_values("n")
+        ax.plot(g.n, g.pairs_per_s, marker="o", ms=3, label=method)
+    ax.set(xscale="log", yscale="log", xlabel="N particles",
+           ylabel="pair evaluations / s (all threads)", title="pair rate, eta=3")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=7)
+    return _save(fig, out / "pair_rate_vs_n.png")
+
+
+def _fig_threads(th, out: Path) -> Path:
+    import matplotlib.pyplot as plt
+
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 4))
+    one = th[th.threads == 1]
+    ax1.bar(one.method, one.pairs_per_s_per_core)
+    for key, m in (("rate_sph", "sph"), ("rate_rk2", "rk2")):
+        if m in set(one.method):
+            ax1.axhline(TARGETS[key], ls="--", lw=1, color="k")
+            ax1.annotate(f"target {m}", (0, TARGETS[key]), fontsize=7)
+    ax1.set(yscale="log", ylabel="pair evaluations / s / core",
+            title=f"1 thread, N={_pow2(int(th.n.iloc[0]))}, eta=3")
+    ax1.tick_params(axis="x", rotation=45)
+    for method, g in th.groupby("method", sort=False):
+        ax2.plot(g.threads, g.speedup, marker="o", label=method)
+    tmax = int(th.threads.max())
+    ax2.plot([1, tmax], [1, tmax], "k:", lw=1, label="ideal")
+    ax2.axhline(TARGETS["thread_speedup"], ls="--", lw=1, color="k")
+    ax2.set(xlabel="threads", ylabel="speedup over 1 thread", title="thread scaling")
+    ax2.legend(fontsize=7)
+    return _save(fig, out / "threads_and_rates.png")
+
+
+def _fig_compile(co, out: Path) -> Path:
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    xs = np.arange(len(co))
+    ax.bar(xs - 0.2, co.compile_s, width=0.4, label="cold (empty cache)")
+    ax.bar(xs + 0.2, co.cache_load_s, width=0.4, label="second process (cache)")
+    ax.set_xticks(xs, co.method, rotation=45)
+    ax.set(yscale="log", ylabel="first call [s]", title="compile time per method")
+    ax.legend(fontsize=7)
+    return _save(fig, out / "compile.png")
+
+
+def _fig_memory(me, out: Path) -> Path:
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for method, g in me.groupby("method"):
+        g = g.sort_values("n")
+        ax.plot(g.n, g.bytes_per_particle, marker="o", label=f"{method}: public pipeline")
+        ax.plot(g.n, g.kernel_bytes_per_particle, marker="s",
+                label=f"{method}: jitted evaluation only")
+    ax.axhline(TARGETS["bytes_per_particle"], ls="--", color="k", lw=1, label="target")
+    ax.set(xscale="log", xlabel="N particles", ylabel="peak RSS above baseline / N [B]",
+           title="peak memory, eta=3")
+    ax.legend(fontsize=7)
+    return _save(fig, out / "memory.png")
+
+
+def _save(fig, path: Path) -> Path:
+    """Lay ``fig`` out, write it to ``path`` and close it."""
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path

@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import argparse
 import datetime as _dt
-import os
 import sys
 import tempfile
 import time
@@ -73,9 +72,9 @@ def tiny_config() -> dict:
 # ---------------------------------------------------------------------- suites
 
 
-def _case_cols(c: dict, method: str) -> dict:
-    return {"method": method, "kernel": c["kernel"], "layout": c["layout"], "eta": c["eta"],
-            "n": c["n"], "n_pairs": c["n_pairs"]}
+def _case_cols(c: core.BenchCase, method: str) -> dict:
+    return {"method": method, "kernel": c.kernel, "layout": c.layout, "eta": c.eta,
+            "n": c.n, "n_pairs": c.n_pairs}
 
 
 def suite_n_sweep(cfg, log) -> list[dict]:
@@ -95,7 +94,7 @@ def suite_n_sweep(cfg, log) -> list[dict]:
             r = core.measure({method: lambda: core.call(meth, c)}, cfg["min_repeats"],
                              cfg["budget_s"], cfg["quiet"], log)[method]
             row = {"suite": "n_sweep", **_case_cols(c, method), "threads": threads, **r}
-            rows.append(core.rate_columns(row, c["n_pairs"], threads))
+            rows.append(core.rate_columns(row, c.n_pairs, threads))
             log(f"n_sweep {method:9s} eta={eta:g} n=2^{int(np.log2(n)):<2d} "
                 f"{r['time_median_s'] * 1e3:9.3f} ms")
             del c
@@ -118,7 +117,7 @@ def suite_threads(cfg, log) -> list[dict]:
         for t in counts:
             row = {"suite": "threads", **_case_cols(c, method), "threads": t, **res[t],
                    "speedup": t1 / res[t]["time_median_s"]}
-            rows.append(core.rate_columns(row, c["n_pairs"], t))
+            rows.append(core.rate_columns(row, c.n_pairs, t))
         log(f"threads {method:9s} " + " ".join(
             f"{t}:{res[t]['time_median_s'] * 1e3:.2f}ms" for t in counts))
     return rows
@@ -132,18 +131,19 @@ def suite_ratios(cfg, log) -> list[dict]:
     from .numpy_ref import rk2_numpy
 
     c = core.make_case("cells", 3.0, cfg["n_ratio_case"])
+    p, w = c.prepared, c.prepared.neighbours
     rk2, sph = METHODS["rk2"], METHODS["sph"]
     fns = {
         "rk2": core.with_threads(1, lambda: core.call(rk2, c)),
         "sph": core.with_threads(1, lambda: core.call(sph, c)),
-        "rk2_numpy": lambda: rk2_numpy(c["x"], c["vol"], c["f"], c["h"], c["lo"], c["hi"],
-                                       c["qscale"], c["norm"], 1e12),
+        "rk2_numpy": lambda: rk2_numpy(p.x, p.volume, c.f, p.h, w.lo, w.hi, p.qscale, p.norm,
+                                       1e12),
     }
     res = core.measure(fns, cfg["min_repeats"], 2 * cfg["budget_s"], cfg["quiet"], log)
     rows = []
     for name, r in res.items():
         row = {"suite": "ratio", **_case_cols(c, name), "threads": 1, **r}
-        rows.append(core.rate_columns(row, c["n_pairs"], 1))
+        rows.append(core.rate_columns(row, c.n_pairs, 1))
     log("ratio   " + " ".join(f"{k}:{v['time_median_s'] * 1e3:.2f}ms" for k, v in res.items()))
     return rows
 

@@ -47,20 +47,15 @@ def compile_times(method: str) -> dict:
     import numpy as np
 
     import sphconv
-    from sphconv.api import prepare
+    from sphconv.api import evaluate_into
     from sphconv.methods import METHODS
 
     t1 = time.perf_counter()
     x, vol = sphconv.make_particles("cells", 0.0, 1.0, 1e-3)
-    prep = prepare(x, vol, 3e-3)
+    prep = sphconv.prepare(x, vol, 3e-3)
     t2 = time.perf_counter()
     meth = METHODS[method]
-    xx, vv, kern, qscale, norm, lo, hi = prep
-    g = np.empty(x.size)
-    c = np.empty(x.size)
-    fl = np.empty(x.size, dtype=np.int8)
-    meth.routine(xx, vv, np.sin(xx), 3e-3, kern.kid, qscale, norm, lo, hi, meth.order, 1e12,
-                g, c, fl)
+    evaluate_into(prep, meth, np.sin(prep.x), 1e12, prep.new_result())
     t3 = time.perf_counter()
     stats = meth.routine.stats
     return {
@@ -74,8 +69,10 @@ def memory(method: str, n: int, eta: float) -> dict:
     import numpy as np
 
     import sphconv
-    from sphconv.api import prepare
+    from sphconv.api import evaluate_into
     from sphconv.methods import METHODS
+
+    from .core import field
 
     meth = METHODS[method]
     x, vol = sphconv.make_particles("cells", 0.0, 1.0, 1.0 / 64)
@@ -85,7 +82,7 @@ def memory(method: str, n: int, eta: float) -> dict:
     peak_before = _status("VmHWM")
 
     x, vol = sphconv.make_particles("cells", 0.0, 1.0, 1.0 / n)
-    f = np.sin(2.0 * np.pi * x) + x ** 3
+    f = field(x)
     res = sphconv.gradient(method, x, vol, f, eta / n)
     peak = _status("VmHWM")
     n_part = int(x.size)
@@ -93,17 +90,13 @@ def memory(method: str, n: int, eta: float) -> dict:
     del res
 
     # the jitted evaluation alone, everything it reads and writes already allocated
-    h = eta / n
-    xx, vv, kern, qscale, norm, lo, hi = prepare(x, vol, h)
-    g = np.empty(n_part)
-    c = np.empty(n_part)
-    fl = np.empty(n_part, dtype=np.int8)
-    g[:] = 0.0
-    c[:] = 0.0
-    fl[:] = 0
+    prep = sphconv.prepare(x, vol, eta / n)
+    out = prep.new_result()
+    for a in (out.grad, out.cond, out.flag):
+        a[:] = 0  # touch the pages, so that the peak below is the call's own memory
     reset_ok = _reset_peak() and reset_ok
     base2 = _status("VmRSS")
-    meth.routine(xx, vv, f, h, kern.kid, qscale, norm, lo, hi, meth.order, 1e12, g, c, fl)
+    evaluate_into(prep, meth, f, 1e12, out)
     peak2 = _status("VmHWM")
     return {
         "n": n_part, "n_pairs": n_pairs, "rss_baseline_bytes": base,

@@ -7,13 +7,15 @@ claims.py consume the tables written by :func:`write_slopes`.
 Series and points
 -----------------
 A *series* is the set of rows that agree on every key in :data:`SERIES_KEYS`
-(scene, function, method, kernel, kappa, eta, layout, jitter, ratio, base, gap,
-volumes, a, b, cond_limit, and the singular policy ``singular``; keys a table lacks
-are skipped): everything but the resolution (dx, n_particles, h), the seed, timings
+(scene, function, method, kernel, kappa, eta, layout, layout_params, volumes, a,
+b, cond_limit, and the singular policy ``singular``; keys a table lacks are skipped): everything but the resolution (dx, n_particles, h), the seed, timings
 and errors.  Within a series the rows of one dx (one per seed) form a *point*:
 its ``value`` is the geometric mean of the error column over the seeds, with the
 spread kept as ``value_min``/``value_max``; its ``time_s`` is the median of the
-seeds' medians; its ``status`` is the worst of the seeds' statuses.
+seeds' medians; its ``status`` is the worst of the seeds' statuses in the order of
+``sphconv.statuses.STATUSES`` (roundoff before ok: one seed above the floor keeps the
+point out of the round-off regime; "fallback" is finite and fitted like "ok", so the
+slope then describes the method with its fallback).
 
 Each point gets a ``mark``:
 
@@ -75,24 +77,26 @@ from __future__ import annotations
 
 import json
 import math
-from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
+from .particles import describe_layout_params
+from .schema import ERROR_COLUMNS, SERIES_KEYS  # declared with the columns, pandas-free
+from .statuses import BROKEN_STATUSES, STATUSES, status_rank
+from .stats import CONFIDENCE, fit_loglog, t_quantile
+from .store import atomic_write, read_cases, write_table
+from .util import fmt_value
+
 __all__ = [
     "SERIES_KEYS", "ERROR_COLUMNS", "BROKEN_STATUSES", "ROUNDOFF_FACTOR", "MIN_FIT_POINTS",
     "PREASYMPTOTIC_ABS_TOL", "PREASYMPTOTIC_REL_TOL", "CONFIDENCE",
-    "read_cases", "series_keys", "aggregate_seeds", "analyse", "fit_points", "slopes",
+    "series_keys", "aggregate_seeds", "analyse", "fit_points", "slopes",
     "fit_loglog", "t_quantile", "work_precision", "cheapest_table", "write_slopes",
     "write_analysis",
 ]
 
-SERIES_KEYS = ("scene", "function", "method", "kernel", "kappa", "eta", "layout", "jitter",
-               "ratio", "base", "gap", "volumes", "a", "b", "cond_limit", "singular")
-ERROR_COLUMNS = ("rmse", "rmse_finite", "rmse_interior", "max_error", "l1")
-BROKEN_STATUSES = ("singular", "nonfinite", "failed")
 #: A point whose error is within this factor of its round-off floor is in the round-off
 #: regime; 10 matches the engine's status "roundoff" (rmse_finite <= 10 roundoff_floor).
 ROUNDOFF_FACTOR = 10.0
@@ -102,144 +106,11 @@ MIN_FIT_POINTS = 3
 PREASYMPTOTIC_ABS_TOL = 0.25
 #: ... or further than this fraction of that median, for high orders (0.1 * 6 = 0.6).
 PREASYMPTOTIC_REL_TOL = 0.10
-CONFIDENCE = 0.95
-
-# worst first; a point takes the worst status among its seeds ("ok" beats "roundoff",
-# so one seed above the floor keeps the point out of the round-off regime).  "fallback"
-# (flagged particles given a lower-order gradient by the chosen policy, and counted) is
-# finite and fitted like "ok": the slope then describes the method with its fallback.
-_STATUS_RANK = {"failed": 0, "nonfinite": 1, "singular": 2, "fallback": 3, "ok": 4,
-                "roundoff": 5}
-_POINT_KEYS = ("dx",)
-
-
-# ------------------------------------------------------------------ statistics
-
-
-def _betacf(a: float, b: float, x: float) -> float:
-    """Continued fraction of the incomplete beta function (modified Lentz)."""
-    tiny = 1e-300
-    qab, qap, qam = a + b, a + 1.0, a - 1.0
-    c, d = 1.0, 1.0 - qab * x / qap
-    d = 1.0 / (d if abs(d) > tiny else tiny)
-    h = d
-    for m in range(1, 500):
-        m2 = 2 * m
-        aa = m * (b - m) * x / ((qam + m2) * (a + m2))
-        d = 1.0 + aa * d
-        d = 1.0 / (d if abs(d) > tiny else tiny)
-        c = 1.0 + aa / c
-        c = c if abs(c) > tiny else tiny
-        h *= d * c
-        aa = -(a + m) * (qab + m) * x / ((a + m2) * (qap + m2))
-        d = 1.0 + aa * d
-        d = 1.0 / (d if abs(d) > tiny else tiny)
-        c = 1.0 + aa / c
-        c = c if abs(c) > tiny else tiny
-        delta = d * c
-        h *= delta
-        if abs(delta - 1.0) < 1e-15:
-            break
-    return h
-
-
-def _betainc(a: float, b: float, x: float) -> float:
-    """Regularised incomplete beta function I_x(a, b)."""
-    if x <= 0.0:
-        return 0.0
-    if x >= 1.0:
-        return 1.0
-    front = math.exp(math.lgamma(a + b) - math.lgamma(a) - math.lgamma(b)
-                     + a * math.log(x) + b * math.log1p(-x))
-    if x < (a + 1.0) / (a + b + 2.0):
-        return front * _betacf(a, b, x) / a
-    return 1.0 - front * _betacf(b, a, 1.0 - x) / b
-
-
-def _t_cdf(t: float, df: float) -> float:
-    tail = 0.5 * _betainc(0.5 * df, 0.5, df / (df + t * t))
-    return 1.0 - tail if t >= 0 else tail
-
-
-@lru_cache(maxsize=256)
-def t_quantile(p: float, df: float) -> float:
-    """Quantile of Student's t distribution (e.g. p = 0.975 for a two-sided 95% interval).
-
-    Bisection on the CDF, written through the regularised incomplete beta function;
-    accurate to about 1e-12 (scipy is not a dependency).
-    """
-    if not (0.0 < p < 1.0) or not df > 0:
-        raise ValueError(f"t_quantile needs 0 < p < 1 and df > 0; got p={p!r}, df={df!r}")
-    if p < 0.5:
-        return -t_quantile(1.0 - p, df)
-    if p == 0.5:
-        return 0.0
-    hi = 1.0
-    while _t_cdf(hi, df) < p:
-        hi *= 2.0
-    lo = 0.0
-    for _ in range(200):
-        mid = 0.5 * (lo + hi)
-        if _t_cdf(mid, df) < p:
-            lo = mid
-        else:
-            hi = mid
-        if hi - lo <= 1e-13 * max(1.0, hi):
-            break
-    return 0.5 * (lo + hi)
-
-
-def fit_loglog(dx, value, confidence: float = CONFIDENCE) -> dict:
-    """Least squares of log(value) on log(dx).
-
-    Returns ``slope, intercept, stderr, ci_low, ci_high, n``; NaN where undefined
-    (fewer than two points or a single dx; the interval needs three points).
-    """
-    x = np.log(np.asarray(dx, dtype=float))
-    y = np.log(np.asarray(value, dtype=float))
-    n = int(x.size)
-    out = {"slope": math.nan, "intercept": math.nan, "stderr": math.nan,
-           "ci_low": math.nan, "ci_high": math.nan, "n": n}
-    if n < 2:
-        return out
-    xm, ym = x.mean(), y.mean()
-    sxx = float(np.sum((x - xm) ** 2))
-    if not sxx > 0:
-        return out
-    slope = float(np.sum((x - xm) * (y - ym)) / sxx)
-    intercept = float(ym - slope * xm)
-    out.update(slope=slope, intercept=intercept)
-    if n >= 3:
-        resid = y - (intercept + slope * x)
-        stderr = math.sqrt(float(np.sum(resid ** 2)) / (n - 2) / sxx)
-        half = t_quantile(0.5 + confidence / 2.0, n - 2) * stderr
-        out.update(stderr=stderr, ci_low=slope - half, ci_high=slope + half)
-    return out
+#: Rank of each status, 0 best (a table's unknown or missing status counts as "ok").
+_RANK = {s: status_rank(s) for s in STATUSES}
 
 
 # ------------------------------------------------------------------ tables
-
-
-def read_cases(results_dir) -> pd.DataFrame:
-    """The cases table of a results folder (parquet preferred, csv otherwise)."""
-    from .errors import UserError
-
-    root = Path(results_dir)
-    path = root / "cases.parquet"
-    if not path.exists():
-        path = root / "cases.csv"
-    if not path.exists():
-        raise UserError(f"{root}: no cases.parquet or cases.csv; run `sphconv run` first")
-    try:
-        df = pd.read_parquet(path) if path.suffix == ".parquet" else pd.read_csv(path)
-    except Exception as e:  # pyarrow and pandas raise several types for a damaged file
-        raise UserError(f"{path} is unreadable ({e}); run `sphconv run CONFIG` again to "
-                        "rewrite it from the cache") from None
-    if "message" in df.columns:
-        df["message"] = df["message"].astype(object).where(df["message"].notna(), "").astype(str)
-    if "status" in df.columns:
-        df["status"] = df["status"].fillna("ok").astype(str)
-    return df
 
 
 def series_keys(df: pd.DataFrame) -> list[str]:
@@ -247,14 +118,9 @@ def series_keys(df: pd.DataFrame) -> list[str]:
     return [k for k in SERIES_KEYS if k in df.columns]
 
 
-def _fmt_key(v) -> str:
-    if isinstance(v, (float, np.floating)):
-        return "nan" if math.isnan(v) else f"{float(v):.12g}"
-    return str(v)
-
-
 def _series_id(keys, values) -> str:
-    return "; ".join(f"{k}={_fmt_key(v)}" for k, v in zip(keys, values))
+    # 12 digits: two dx or eta values of a study never print alike
+    return "; ".join(f"{k}={fmt_value(v, 12)}" for k, v in zip(keys, values))
 
 
 def _num(df: pd.DataFrame, name: str, default=math.nan) -> np.ndarray:
@@ -276,7 +142,7 @@ def aggregate_seeds(cases: pd.DataFrame, column: str = "rmse") -> pd.DataFrame:
     v = _num(cases, column)
     status = (cases["status"].astype(str) if "status" in cases.columns
               else pd.Series("ok", index=cases.index))
-    rank = status.map(_STATUS_RANK).fillna(_STATUS_RANK["ok"]).astype(int)
+    rank = status.map(_RANK).fillna(_RANK["ok"]).astype(int)
     with np.errstate(divide="ignore", invalid="ignore"):
         work = pd.DataFrame({
             **{k: cases[k].to_numpy() for k in keys},
@@ -296,7 +162,7 @@ def aggregate_seeds(cases: pd.DataFrame, column: str = "rmse") -> pd.DataFrame:
     agg = g.agg(
         _bad=("_bad", "any"), _zero=("_zero", "any"), _log=("_log", "mean"),
         value_min=("_v", "min"), value_max=("_v", "max"), seeds=("_v", "size"),
-        _rank=("_rank", "min"), engine_roundoff=("_roundoff", "all"),
+        _rank=("_rank", "max"), engine_roundoff=("_roundoff", "all"),
         n_particles=("n_particles", "median"), h=("h", "mean"),
         roundoff_floor=("roundoff_floor", "max"), time_s=("time_s", "median"),
         time_min_s=("time_min_s", "min"), time_max_s=("time_max_s", "max"),
@@ -306,16 +172,15 @@ def aggregate_seeds(cases: pd.DataFrame, column: str = "rmse") -> pd.DataFrame:
     value = np.exp(agg["_log"].to_numpy())
     value[agg["_zero"].to_numpy()] = 0.0
     value[agg["_bad"].to_numpy()] = math.nan
-    names = {r: s for s, r in _STATUS_RANK.items()}
     agg.insert(len(keys), "series_id", [_series_id(keys, t) for t in
                                         agg[keys].itertuples(index=False, name=None)])
     agg.insert(len(keys) + 1, "column", column)
     agg["value"] = value
-    agg["status"] = agg["_rank"].map(names)
+    agg["status"] = [STATUSES[r] for r in agg["_rank"]]
     for c in ("n_singular", "n_nonfinite", "n_fixed", "seeds"):
         agg[c] = agg[c].astype(int)
     agg["message"] = ""
-    broken = rank <= _STATUS_RANK["singular"]
+    broken = status.isin(BROKEN_STATUSES)
     if broken.any() and "message" in cases.columns:
         gid = g.ngroup().to_numpy()
         for i, m in zip(gid[broken.to_numpy()], cases.loc[broken, "message"].astype(str)):
@@ -367,7 +232,21 @@ def _analyse_series(dx, v, floor, status, engine_roundoff, messages, seeds):
     local[idx] = _local_slopes(dx[idx], v[idx])
 
     cand = np.flatnonzero(valid & ~roundoff)
-    reason = ""
+    reason = _no_fit_reason(dx, status, messages, broken, cand.size, bool(roundoff.any()))
+    if not reason:
+        # points next to the round-off regime whose local slope has already bent away
+        # from the others are contaminated by round-off: leave them out as round-off too
+        if roundoff.any():
+            cand = _trim(dx, v, cand, mark, fine_end=True)
+        cand = _trim(dx, v, cand, mark, fine_end=False)  # the pre-asymptotic coarse end
+    else:
+        mark[valid & ~roundoff] = "no_fit"
+    return mark.astype(str), local, _series_fields(dx, v, mark, cand, reason, broken, valid,
+                                                   positive, local[idx][1:], seeds)
+
+
+def _no_fit_reason(dx, status, messages, broken, n_cand: int, any_roundoff: bool) -> str:
+    """Why a series gets no slope (rules 1 and 2 of the module docstring), or ""."""
     if broken.any():
         parts = []
         for st in BROKEN_STATUSES:
@@ -375,44 +254,42 @@ def _analyse_series(dx, v, floor, status, engine_roundoff, messages, seeds):
             if where.size:
                 parts.append(f"{st} at dx={_dx_list(where)}")
         msgs = [m for m in messages[broken] if m]
-        reason = "; ".join(parts) + (f" ({msgs[0]})" if msgs and "failed" in status else "")
-    elif cand.size == 0 and roundoff.any():
-        reason = "round-off"
-    elif cand.size == 0:
-        reason = "no finite error"
-    elif cand.size < 2:
-        reason = ("too few points outside round-off (1)" if roundoff.any()
-                  else "too few points (1)")
+        return "; ".join(parts) + (f" ({msgs[0]})" if msgs and "failed" in status else "")
+    if n_cand == 0:
+        return "round-off" if any_roundoff else "no finite error"
+    if n_cand < 2:
+        return "too few points outside round-off (1)" if any_roundoff else "too few points (1)"
+    return ""
 
-    if not reason:
-        # points next to the round-off regime whose local slope has already bent away
-        # from the others are contaminated by round-off: leave them out as round-off too
-        while roundoff.any() and cand.size > MIN_FIT_POINTS:
-            s = _local_slopes(dx[cand], v[cand])[1:]
-            med = float(np.nanmedian(s[:-1])) if np.isfinite(s[:-1]).any() else math.nan
-            if not (math.isfinite(s[-1]) and math.isfinite(med)):
-                break
-            if abs(s[-1] - med) <= max(PREASYMPTOTIC_ABS_TOL, PREASYMPTOTIC_REL_TOL * abs(med)):
-                break
+
+def _trim(dx, v, cand, mark, *, fine_end: bool):
+    """Rule 3: drop points from one end of ``cand`` while that end's local slope is
+    further than the tolerance from the median of the others; marks them in ``mark``
+    ("roundoff" at the fine end, "preasymptotic" at the coarse one) and returns what
+    is left, never fewer than MIN_FIT_POINTS."""
+    while cand.size > MIN_FIT_POINTS:
+        s = _local_slopes(dx[cand], v[cand])[1:]
+        end, rest = (s[-1], s[:-1]) if fine_end else (s[0], s[1:])
+        med = float(np.nanmedian(rest)) if np.isfinite(rest).any() else math.nan
+        if not (math.isfinite(end) and math.isfinite(med)):
+            break
+        if abs(end - med) <= max(PREASYMPTOTIC_ABS_TOL, PREASYMPTOTIC_REL_TOL * abs(med)):
+            break
+        if fine_end:
             mark[cand[-1]] = "roundoff"
             cand = cand[:-1]
-        # pre-asymptotic trimming of the coarse end
-        while cand.size > MIN_FIT_POINTS:
-            s = _local_slopes(dx[cand], v[cand])[1:]
-            med = float(np.nanmedian(s[1:])) if np.isfinite(s[1:]).any() else math.nan
-            if not (math.isfinite(s[0]) and math.isfinite(med)):
-                break
-            if abs(s[0] - med) <= max(PREASYMPTOTIC_ABS_TOL, PREASYMPTOTIC_REL_TOL * abs(med)):
-                break
+        else:
             mark[cand[0]] = "preasymptotic"
             cand = cand[1:]
-    else:
-        mark[valid & ~roundoff] = "no_fit"
+    return cand
 
+
+def _series_fields(dx, v, mark, cand, reason, broken, valid, positive, local, seeds) -> dict:
+    """The slope-table fields of one series (rule 4: the fits and the counts)."""
     fit = fit_loglog(dx[cand], v[cand]) if not reason else fit_loglog([], [])
     fit_all = fit_loglog(dx[positive], v[positive]) if not broken.any() else fit_loglog([], [])
     finest_valid = np.flatnonzero(valid)
-    fields = {
+    return {
         "slope": fit["slope"], "stderr": fit["stderr"],
         "ci_low": fit["ci_low"], "ci_high": fit["ci_high"], "intercept": fit["intercept"],
         "n_points": int(cand.size) if not reason else 0,
@@ -422,7 +299,7 @@ def _analyse_series(dx, v, floor, status, engine_roundoff, messages, seeds):
         "ci_low_all": fit_all["ci_low"], "ci_high_all": fit_all["ci_high"],
         "n_all": int(fit_all["n"]),
         "local_slopes": json.dumps([None if math.isnan(s) else round(float(s), 6)
-                                    for s in local[idx][1:]]),
+                                    for s in local]),
         "n_levels": int(dx.size),
         "n_used": int(np.count_nonzero(mark == "used")),
         "n_roundoff": int(np.count_nonzero(mark == "roundoff")),
@@ -434,7 +311,6 @@ def _analyse_series(dx, v, floor, status, engine_roundoff, messages, seeds):
         "value_finest": float(v[finest_valid[-1]]) if finest_valid.size else math.nan,
         "reason": reason,
     }
-    return mark.astype(str), local, fields
 
 
 def _pareto(points: pd.DataFrame) -> np.ndarray:
@@ -556,8 +432,9 @@ def cheapest_table(cases: pd.DataFrame, targets=(1e-2, 1e-4, 1e-6, 1e-8),
                              f"(best {best:.3g}) | | | | | | |")
                 continue
             r = hit.sort_values(["time_s", "value"]).iloc[0]
-            variant = ", ".join(f"{k}={_fmt_key(r[k])}" for k in varying)
-            eta = _fmt_key(r["eta"]) if "eta" in r else ""
+            variant = ", ".join(describe_layout_params(r[k]) if k == "layout_params"
+                                else f"{k}={fmt_value(r[k], 12)}" for k in varying)
+            eta = fmt_value(r["eta"], 12) if "eta" in r else ""
             n = f"{int(r['n_particles'])}" if math.isfinite(r["n_particles"]) else "-"
             lines.append(f"| {scene} | {func} | {target:.0e} | {r.get('method', '')} | {eta} | "
                          f"{variant} | {r['dx']:.4g} | {n} | {r['value']:.3g} | "
@@ -568,34 +445,25 @@ def cheapest_table(cases: pd.DataFrame, targets=(1e-2, 1e-4, 1e-6, 1e-8),
 # ------------------------------------------------------------------ writing
 
 
-def _write_table(df: pd.DataFrame, root: Path, stem: str) -> list[Path]:
-    out = []
-    for suffix, write in ((".parquet", lambda p: df.to_parquet(p, index=False)),
-                          (".csv", lambda p: df.to_csv(p, index=False))):
-        path = root / f"{stem}{suffix}"
-        tmp = path.with_name(path.name + ".tmp")
-        write(tmp)
-        tmp.replace(path)
-        out.append(path)
-    return out
-
-
-def write_slopes(results_dir, columns=None) -> list[Path]:
+def write_slopes(results_dir, columns=None, cases: pd.DataFrame | None = None) -> list[Path]:
     """Write slopes.{parquet,csv} and points.{parquet,csv} beside the cases table.
 
     Both are long tables with a ``column`` column: one slope row per series and error
     column, one point row per series, dx and error column (marks and Pareto flags
-    included).  Returns the paths written.
+    included).  ``cases`` defaults to the folder's cases table.  Returns the paths
+    written.
     """
     root = Path(results_dir)
-    points, slope_rows = analyse(read_cases(root), columns)
-    return _write_table(slope_rows, root, "slopes") + _write_table(points, root, "points")
+    points, slope_rows = analyse(read_cases(root) if cases is None else cases, columns)
+    return write_table(slope_rows, root, "slopes") + write_table(points, root, "points")
 
 
 def write_analysis(results_dir, targets=(1e-2, 1e-4, 1e-6, 1e-8)) -> list[Path]:
     """:func:`write_slopes` plus cheapest.md (the :func:`cheapest_table` of rmse)."""
     root = Path(results_dir)
-    paths = write_slopes(root)
+    cases = read_cases(root)
+    paths = write_slopes(root, cases=cases)
     md = root / "cheapest.md"
-    md.write_text(cheapest_table(read_cases(root), targets))
+    text = cheapest_table(cases, targets)
+    atomic_write(md, lambda p: p.write_text(text))
     return paths + [md]

@@ -98,41 +98,64 @@ def run(config, out, force, dry_run, quiet, particles, threads, allow_large, max
       sphconv run configs/paper.toml --executor dask --scheduler tcp://HOST:8786
     """
     from .config import load_study, reduced
+    from .executors import make_executor
     from .store import Store
-    from .study import parse_particles_filter, run_study
+    from .runner import parse_particles_filter, run_study
 
     study = reduced(load_study(config), max_levels=max_levels, budget_s=budget)
     conds = parse_particles_filter(particles)
     root = Path(out or study.out or Path("results") / study.name)
-    if threads is not None:
-        import numba
-
-        if threads > numba.config.NUMBA_NUM_THREADS:
-            raise UserError(f"--threads {threads} is more than the {numba.config.NUMBA_NUM_THREADS} "
-                            "threads Numba was started with")
-        numba.set_num_threads(threads)
+    _set_threads(threads)
     echo = (lambda *a, **k: None) if quiet else click.echo
-    from .executors import make_executor
+    kind, opts = _executor_options(study, executor=executor, scheduler=scheduler, jobs=jobs,
+                                   threads_per_worker=threads_per_worker,
+                                   exclusive_timing=exclusive_timing, retries=retries)
+    executor = make_executor(kind, echo=lambda m: click.echo(m, err=True), **opts)
+    store = Store(root)
+    if dry_run:  # list the cases and which would run; compute nothing
+        run_study(study, store, dry_run=True, force=force, particles=conds, echo=click.echo)
+        return
+    summary = _run_locked(study, store, quiet, force=force, particles=conds,
+                          allow_large=allow_large, executor=executor)
+    _report(summary, root, quiet, echo)
 
-    given = dict(executor=executor, scheduler=scheduler, jobs=jobs,
-                 threads_per_worker=threads_per_worker, exclusive_timing=exclusive_timing,
-                 retries=retries)
+
+def _run_locked(study, store, quiet, **options):
+    """``run_study`` holding the results folder's lock, with a progress display."""
+    from .runner import run_study
+
+    with store:
+        progress, finish = _progress(quiet)
+        try:
+            return run_study(study, store, echo=click.echo, progress=progress, **options)
+        finally:
+            finish()
+
+
+def _set_threads(threads):
+    """Apply ``--threads`` (None: leave Numba's default, all cores)."""
+    if threads is None:
+        return
+    import numba
+
+    if threads > numba.config.NUMBA_NUM_THREADS:
+        raise UserError(f"--threads {threads} is more than the {numba.config.NUMBA_NUM_THREADS} "
+                        "threads Numba was started with")
+    numba.set_num_threads(threads)
+
+
+def _executor_options(study, **given):
+    """``(kind, options)`` for ``make_executor``: each option from the command line, else
+    from the study's ``[run]`` table, else its default."""
     opts = {k: (v if v is not None else study.run.get(k)) for k, v in given.items()}
     kind = opts.pop("executor") or "inprocess"
     opts["exclusive_timing"] = bool(opts["exclusive_timing"])
     opts["retries"] = 1 if opts["retries"] is None else opts["retries"]
-    executor = make_executor(kind, echo=lambda m: click.echo(m, err=True), **opts)
-    store = Store(root)
-    if dry_run:
-        summary = run_study(study, store, dry_run=True, force=force, particles=conds, echo=click.echo)
-        return
-    with store:
-        progress, finish = _progress(quiet)
-        try:
-            summary = run_study(study, store, force=force, particles=conds, allow_large=allow_large,
-                                echo=click.echo, progress=progress, executor=executor)
-        finally:
-            finish()
+    return kind, opts
+
+
+def _report(summary, root, quiet, echo):
+    """Print the summary of a run and exit with its code (see the module docstring)."""
     echo(f"{summary.n_cases} cases: {summary.n_run} computed, {summary.n_cached} from cache, "
          f"{summary.n_failed} failed -> {root}")
     if quiet:
@@ -206,7 +229,7 @@ def info():
     Example:
       sphconv info
     """
-    from .store import machine_info
+    from .machine import machine_info
 
     for k, v in machine_info().items():
         click.echo(f"{k:>16}: {v}")

@@ -12,13 +12,14 @@ File layout (the README's configuration reference explains every key)::
     [study]            name, description, out
     [defaults]         any scene setting below, applied to every scene
     [[scenes]]         name, title, description, functions, methods, eta, dx,
-                       domain, layout, jitter, ratio, base, gap, seeds, kernel,
+                       domain, layout and its parameters (jitter, base, ratio,
+                       gap: see sphconv.particles.LAYOUTS), seeds, kernel,
                        kappa, volumes, cond_limit, singular, timing, figures, expect
 """
 from __future__ import annotations
 
 import hashlib
-import math
+import itertools
 import re
 import sys
 from dataclasses import dataclass, field, replace
@@ -33,9 +34,9 @@ from .errors import ConfigError
 from .fields import FIELDS, FieldSpec, make_field
 from .kernels import KERNELS
 from .methods import METHODS
-from .particles import LAYOUTS, n_intervals
+from .particles import LAYOUTS, layout_param_defaults, n_intervals
 from .policy import POLICIES, check_policy
-from .util import did_you_mean
+from .validate import boolean, check_keys, choice, fail, integer, listed, number, pair, string
 
 __all__ = ["Study", "Scene", "Timing", "load_study", "parse_study", "reduced", "SCENE_KEYS"]
 
@@ -62,10 +63,7 @@ class Scene:
     dx: tuple[float, ...]
     domain: tuple[float, float]
     layout: str
-    jitter: tuple[float, ...]
-    ratio: float
-    base: str
-    gap: float
+    layout_params: tuple[str, ...]  # one JSON text per combination of swept values
     seeds: tuple[int, ...]
     kernels: tuple[str, ...]
     kappa: float | None
@@ -92,89 +90,21 @@ class Study:
         return hashlib.sha256(self.text.encode()).hexdigest()[:16]
 
 
-# ------------------------------------------------------------------ helpers
-
-
-class _Ctx:
-    def __init__(self, path):
-        self.path = path
-
-    def fail(self, key, msg):
-        raise ConfigError(msg, path=self.path, key=key)
-
-
-def _is_num(v):
-    return isinstance(v, (int, float)) and not isinstance(v, bool)
-
-
-def _number(ctx, key, v, *, positive=False, lo=None, hi=None, hi_open=False):
-    if not _is_num(v):
-        ctx.fail(key, f"expected a number; got {v!r}")
-    v = float(v)
-    if not math.isfinite(v):
-        ctx.fail(key, f"expected a finite number; got {v!r}")
-    if positive and not v > 0:
-        ctx.fail(key, f"must be positive; got {v!r}")
-    if lo is not None and v < lo:
-        ctx.fail(key, f"must be >= {lo}; got {v!r}")
-    if hi is not None and (v >= hi if hi_open else v > hi):
-        ctx.fail(key, f"must be {'<' if hi_open else '<='} {hi}; got {v!r}")
-    return v
-
-
-def _int(ctx, key, v, *, lo=None):
-    if isinstance(v, bool) or not isinstance(v, int):
-        ctx.fail(key, f"expected a whole number; got {v!r}")
-    if lo is not None and v < lo:
-        ctx.fail(key, f"must be >= {lo}; got {v!r}")
-    return v
-
-
-def _str(ctx, key, v):
-    if not isinstance(v, str):
-        ctx.fail(key, f"expected a string; got {v!r}")
-    return v
-
-
-def _choice(ctx, key, v, allowed, what):
-    _str(ctx, key, v)
-    if v not in allowed:
-        ctx.fail(key, f"unknown {what} {v!r}{did_you_mean(v, allowed)}; allowed: {', '.join(allowed)}")
-    return v
-
-
-def _list(ctx, key, v, *, scalar_ok=True):
-    if isinstance(v, list):
-        if not v:
-            ctx.fail(key, "must not be empty")
-        return v
-    if scalar_ok:
-        return [v]
-    ctx.fail(key, f"expected a list; got {v!r}")
-
-
-def _check_keys(ctx, key, table, allowed):
-    if not isinstance(table, dict):
-        ctx.fail(key, f"expected a table; got {table!r}")
-    for k in table:
-        if k not in allowed:
-            prefix = f"{key}." if key else ""
-            ctx.fail(f"{prefix}{k}", f"unknown key{did_you_mean(k, allowed)}; allowed: {', '.join(allowed)}")
-
-
 # ------------------------------------------------------------------- parsing
+# Values are checked by sphconv.validate, whose errors name the key path; parse_study
+# adds the path of the file to every ConfigError raised while it reads one.
 
+#: The parameters of every layout are scene keys of their own (jitter, base, ratio, gap):
+#: the layout registry (sphconv.particles.LAYOUTS) declares them with their defaults.
+_LAYOUT_KEYS = layout_param_defaults()
 SCENE_KEYS = ("name", "title", "description", "functions", "methods", "eta", "dx", "domain",
-              "layout", "jitter", "ratio", "base", "gap", "seeds", "kernel", "kappa", "volumes",
+              "layout", *_LAYOUT_KEYS, "seeds", "kernel", "kappa", "volumes",
               "cond_limit", "singular", "timing", "figures", "expect")
 _DEFAULTABLE = tuple(k for k in SCENE_KEYS if k not in ("name", "title", "description", "expect"))
 _BUILTIN_DEFAULTS = {
     "domain": [0.0, 2.0],
     "layout": "nodes",
-    "jitter": 0.25,
-    "ratio": 1.05,
-    "base": "nodes",
-    "gap": 1e-12,
+    **_LAYOUT_KEYS,
     "singular": "nan",
     "seeds": [0],
     "kernel": "cubic_spline",
@@ -184,226 +114,305 @@ _BUILTIN_DEFAULTS = {
 }
 
 
-def _functions(ctx, key, v):
+def _functions(key, v):
     out = []
-    for i, item in enumerate(_list(ctx, key, v)):
+    for i, item in enumerate(listed(v, key)):
         k = f"{key}[{i}]"
         if isinstance(item, str):
             name, params = item, {}
         elif isinstance(item, dict):
             if "name" not in item:
-                ctx.fail(k, f"a function table needs a 'name'; allowed names: {', '.join(FIELDS)}")
+                fail(k, f"a function table needs a 'name'; allowed names: {', '.join(FIELDS)}")
             params = dict(item)
             name = params.pop("name")
         else:
-            ctx.fail(k, f"expected a function name or table; got {item!r}")
-        _choice(ctx, f"{k}.name" if isinstance(item, dict) else k, name, FIELDS, "function")
+            fail(k, f"expected a function name or table; got {item!r}")
+        choice(name, f"{k}.name" if isinstance(item, dict) else k, FIELDS, "function")
         try:
             out.append(make_field(name, **params))
         except ValueError as e:
-            ctx.fail(k, str(e))
+            fail(k, str(e))
     return tuple(out)
 
 
-def _dx_levels(ctx, key, v, domain):
+def _dx_levels(key, v, domain):
     if isinstance(v, dict):
-        _check_keys(ctx, key, v, ("start", "ratio", "levels"))
+        check_keys(v, key, ("start", "ratio", "levels"))
         for req in ("start", "levels"):
             if req not in v:
-                ctx.fail(key, f"a dx refinement rule needs '{req}' (keys: start, ratio, levels)")
-        start = _number(ctx, f"{key}.start", v["start"], positive=True)
-        ratio = _number(ctx, f"{key}.ratio", v.get("ratio", 0.5), positive=True, hi=1.0, hi_open=True)
-        levels = _int(ctx, f"{key}.levels", v["levels"], lo=1)
+                fail(key, f"a dx refinement rule needs '{req}' (keys: start, ratio, levels)")
+        start = number(v["start"], f"{key}.start", positive=True)
+        ratio = number(v.get("ratio", 0.5), f"{key}.ratio", positive=True, hi=1.0, hi_open=True)
+        levels = integer(v["levels"], f"{key}.levels", lo=1)
         values = [start * ratio ** k for k in range(levels)]
         keys = [f"{key} (level {k})" for k in range(levels)]
     else:
-        values = [_number(ctx, f"{key}[{i}]", d, positive=True)
-                  for i, d in enumerate(_list(ctx, key, v))]
+        values = [number(d, f"{key}[{i}]", positive=True) for i, d in enumerate(listed(v, key))]
         keys = [f"{key}[{i}]" for i in range(len(values))]
     a, b = domain
     for k, d in zip(keys, values):
         if d > b - a:
-            ctx.fail(k, f"dx = {d!r} is larger than the domain length {b - a!r}")
+            fail(k, f"dx = {d!r} is larger than the domain length {b - a!r}")
         try:
             n_intervals(a, b, d)
         except ValueError as e:
-            ctx.fail(k, str(e))
+            fail(k, str(e))
     return tuple(values)
 
 
-def _eta(ctx, key, v, methods):
+def _eta(key, v, methods):
     if isinstance(v, dict):
-        _check_keys(ctx, key, v, methods)
+        check_keys(v, key, methods)
         missing = [m for m in methods if m not in v]
         if missing:
-            ctx.fail(key, f"per-method eta lists no values for {', '.join(missing)}")
-        return {m: tuple(_number(ctx, f"{key}.{m}[{i}]", e, positive=True)
-                         for i, e in enumerate(_list(ctx, f"{key}.{m}", v[m]))) for m in methods}
-    values = tuple(_number(ctx, f"{key}[{i}]", e, positive=True)
-                   for i, e in enumerate(_list(ctx, key, v)))
+            fail(key, f"per-method eta lists no values for {', '.join(missing)}")
+        return {m: tuple(number(e, f"{key}.{m}[{i}]", positive=True)
+                         for i, e in enumerate(listed(v[m], f"{key}.{m}"))) for m in methods}
+    values = tuple(number(e, f"{key}[{i}]", positive=True) for i, e in enumerate(listed(v, key)))
     return {m: values for m in methods}
 
 
-def _timing(ctx, key, v):
-    _check_keys(ctx, key, v, ("budget_s", "min_repeats", "max_repeats"))
+def _timing(key, v):
+    check_keys(v, key, ("budget_s", "min_repeats", "max_repeats"))
     t = Timing()
-    budget = _number(ctx, f"{key}.budget_s", v.get("budget_s", t.budget_s), lo=0.0)
-    lo = _int(ctx, f"{key}.min_repeats", v.get("min_repeats", t.min_repeats), lo=1)
-    hi = _int(ctx, f"{key}.max_repeats", v.get("max_repeats", t.max_repeats), lo=1)
+    budget = number(v.get("budget_s", t.budget_s), f"{key}.budget_s", lo=0.0)
+    lo = integer(v.get("min_repeats", t.min_repeats), f"{key}.min_repeats", lo=1)
+    hi = integer(v.get("max_repeats", t.max_repeats), f"{key}.max_repeats", lo=1)
     if hi < lo:
-        ctx.fail(f"{key}.max_repeats", f"must be >= min_repeats ({lo}); got {hi}")
+        fail(f"{key}.max_repeats", f"must be >= min_repeats ({lo}); got {hi}")
     return Timing(budget, lo, hi)
 
 
-def _scene(ctx, i, raw, defaults):
-    key = f"scenes[{i}]"
-    _check_keys(ctx, key, raw, SCENE_KEYS)
-    merged = dict(_BUILTIN_DEFAULTS)
-    merged.update(defaults)
-    merged.update(raw)
+def _layout_params(k, layout, merged) -> tuple[str, ...]:
+    """The scene's ``layout_params``: one canonical JSON text per combination of the
+    values given for the parameters ``layout`` (a registry entry) declares, each checked
+    by the entry; a list sweeps a parameter that allows it (e.g. ``jitter``).  Keys of
+    other layouts' parameters are ignored, as [defaults] may set them for every scene."""
+    lists = []
+    for p in layout.params:
+        v, key = merged[p.name], k(p.name)
+        if isinstance(v, list) and not p.sweep:
+            fail(key, f"{p.name} takes one value (it is not swept); got {v!r}")
+        if isinstance(v, list) and not v:
+            fail(key, "must not be empty")
+        items = [(f"{key}[{j}]", x) for j, x in enumerate(v)] if isinstance(v, list) else [(key, v)]
+        checked = []
+        for item_key, x in items:
+            try:
+                checked.append(p.check(x))
+            except ValueError as e:
+                fail(item_key, str(e))
+        lists.append(checked)
+    names = [p.name for p in layout.params]
+    return tuple(layout.params_json(**dict(zip(names, combo)))
+                 for combo in itertools.product(*lists))
+
+
+def _merged(key, raw, defaults):
+    """A scene's settings (built-in defaults, then [defaults], then the scene's own) and
+    ``k(name)``: the key path to blame for a setting, where it was given."""
+    check_keys(raw, key, SCENE_KEYS)
+    merged = {**_BUILTIN_DEFAULTS, **defaults, **raw}
     for req in ("name", "functions", "methods", "eta", "dx"):
         if req not in merged:
-            ctx.fail(key, f"missing required key '{req}'")
+            fail(key, f"missing required key '{req}'")
 
     def k(name):
         return f"{key}.{name}" if name in raw else f"defaults.{name}" if name in defaults else f"{key}.{name}"
+    return merged, k
 
-    name = _str(ctx, k("name"), merged["name"])
+
+def _name(v, key, what):
+    name = string(v, key)
     if not _NAME_RE.match(name):
-        ctx.fail(k("name"), f"scene names may hold letters, digits, '_', '-', '.'; got {name!r}")
-    dom = _list(ctx, k("domain"), merged["domain"], scalar_ok=False)
-    if len(dom) != 2:
-        ctx.fail(k("domain"), f"expected [a, b]; got {dom!r}")
-    a = _number(ctx, f"{k('domain')}[0]", dom[0])
-    b = _number(ctx, f"{k('domain')}[1]", dom[1])
+        fail(key, f"{what} names may hold letters, digits, '_', '-', '.'; got {name!r}")
+    return name
+
+
+def _domain(v, key):
+    a, b = pair(v, key, form="[a, b]")
     if not b > a:
-        ctx.fail(k("domain"), f"the domain [{a!r}, {b!r}] is empty or reversed; need a < b")
-    methods = tuple(_choice(ctx, f"{k('methods')}[{j}]", m, METHODS, "method")
-                    for j, m in enumerate(_list(ctx, k("methods"), merged["methods"])))
+        fail(key, f"the domain [{a!r}, {b!r}] is empty or reversed; need a < b")
+    return a, b
+
+
+def _methods(v, key):
+    methods = tuple(choice(m, f"{key}[{j}]", METHODS, "method") for j, m in enumerate(listed(v, key)))
     if len(set(methods)) != len(methods):
-        ctx.fail(k("methods"), f"lists a method twice: {list(methods)}")
-    kernels = tuple(_choice(ctx, f"{k('kernel')}[{j}]" if isinstance(merged["kernel"], list) else k("kernel"),
-                            kn, KERNELS, "kernel")
-                    for j, kn in enumerate(_list(ctx, k("kernel"), merged["kernel"])))
-    layout = _choice(ctx, k("layout"), merged["layout"], LAYOUTS, "layout")
-    jitter = tuple(_number(ctx, f"{k('jitter')}", j, lo=0.0, hi=0.5, hi_open=True)
-                   for j in _list(ctx, k("jitter"), merged["jitter"]))
-    seeds = tuple(_int(ctx, f"{k('seeds')}[{j}]", s, lo=0)
-                  for j, s in enumerate(_list(ctx, k("seeds"), merged["seeds"])))
-    kappa = merged.get("kappa")
-    if kappa is not None:
-        kappa = _number(ctx, k("kappa"), kappa, positive=True)
-    volumes = merged.get("volumes")
-    if volumes is not None:
-        volumes = _choice(ctx, k("volumes"), volumes, ("uniform", "voronoi"), "volume rule")
-    singular = _choice(ctx, k("singular"), merged["singular"], POLICIES, "singular policy")
-    for j, m in enumerate(methods):
+        fail(key, f"lists a method twice: {list(methods)}")
+    return methods
+
+
+def _singular(v, key, methods):
+    """The singular policy, which every method of the scene must allow."""
+    singular = choice(v, key, POLICIES, "singular policy")
+    for m in methods:
         why = check_policy(singular, m)
         if why:
-            ctx.fail(k("singular"), why + "; use singular = \"fallback\" or \"nan\" for it")
+            fail(key, why + "; use singular = \"fallback\" or \"nan\" for it")
+    return singular
+
+
+def _kernels(v, key):
+    return tuple(choice(kn, f"{key}[{j}]" if isinstance(v, list) else key, KERNELS, "kernel")
+                 for j, kn in enumerate(listed(v, key)))
+
+
+def _figures_and_claims(key, k, raw, merged):
+    """The scene's figure entries and expectations, normalised."""
+    # late: both import sphconv.analysis (for the column names), and with it pandas
+    from .claims import validate_expectation
+    from .figures import validate_figures
+
     figures = merged["figures"]
     expect = raw.get("expect", [])
-    from . import claims, plots  # late: they import pandas and matplotlib
-
     if not isinstance(expect, list):
-        ctx.fail(f"{key}.expect", "expected a list of tables ([[scenes.expect]])")
-    try:  # the validators name the key; add the file
-        if figures == []:  # a scene that only holds claims draws nothing
-            figs = ()
-        else:
-            figs = tuple(plots.validate_figures(_list(ctx, k("figures"), figures), k("figures")))
-        exps = tuple(claims.validate_expectation(e, f"{key}.expect[{j}]") for j, e in enumerate(expect))
-    except ConfigError as e:
-        raise ConfigError(str(e), path=ctx.path) from None
+        fail(f"{key}.expect", "expected a list of tables ([[scenes.expect]])")
+    # figures = [] (a scene that only holds claims) draws nothing
+    figs = () if figures == [] else tuple(validate_figures(listed(figures, k("figures")),
+                                                           k("figures")))
+    exps = tuple(validate_expectation(e, f"{key}.expect[{j}]") for j, e in enumerate(expect))
+    return figs, exps
+
+
+def _scene(i, raw, defaults):
+    key = f"scenes[{i}]"
+    merged, k = _merged(key, raw, defaults)
+    name = _name(merged["name"], k("name"), "scene")
+    a, b = _domain(merged["domain"], k("domain"))
+    methods = _methods(merged["methods"], k("methods"))
+    kernels = _kernels(merged["kernel"], k("kernel"))
+    layout = choice(merged["layout"], k("layout"), LAYOUTS, "layout")
+    seeds = tuple(integer(s, f"{k('seeds')}[{j}]", lo=0)
+                  for j, s in enumerate(listed(merged["seeds"], k("seeds"))))
+    kappa = merged.get("kappa")
+    if kappa is not None:
+        kappa = number(kappa, k("kappa"), positive=True)
+    volumes = merged.get("volumes")
+    if volumes is not None:
+        volumes = choice(volumes, k("volumes"), ("uniform", "voronoi"), "volume rule")
+    singular = _singular(merged["singular"], k("singular"), methods)
+    figs, exps = _figures_and_claims(key, k, raw, merged)
     return Scene(
         name=name,
-        title=_str(ctx, k("title"), merged.get("title", name)),
-        description=_str(ctx, k("description"), merged.get("description", "")),
-        functions=_functions(ctx, k("functions"), merged["functions"]),
+        title=string(merged.get("title", name), k("title")),
+        description=string(merged.get("description", ""), k("description")),
+        functions=_functions(k("functions"), merged["functions"]),
         methods=methods,
-        eta=_eta(ctx, k("eta"), merged["eta"], methods),
-        dx=_dx_levels(ctx, k("dx"), merged["dx"], (a, b)),
+        eta=_eta(k("eta"), merged["eta"], methods),
+        dx=_dx_levels(k("dx"), merged["dx"], (a, b)),
         domain=(a, b),
         layout=layout,
-        jitter=jitter if layout == "jittered" else (0.0,),
-        ratio=_number(ctx, k("ratio"), merged["ratio"], positive=True) if layout == "graded" else 1.0,
-        base=_choice(ctx, k("base"), merged["base"], ("nodes", "cells"), "jitter base"),
-        gap=_number(ctx, k("gap"), merged["gap"], positive=True, hi=1.0, hi_open=True)
-        if layout == "pinched" else 0.0,
+        layout_params=_layout_params(k, LAYOUTS[layout], merged),
         singular=singular,
-        seeds=seeds if layout in ("jittered", "random") else (0,),
+        seeds=seeds if LAYOUTS[layout].seeded else (0,),
         kernels=kernels,
         kappa=kappa,
         volumes=volumes,
-        cond_limit=_number(ctx, k("cond_limit"), merged["cond_limit"], positive=True),
-        timing=_timing(ctx, k("timing"), merged["timing"]),
+        cond_limit=number(merged["cond_limit"], k("cond_limit"), positive=True),
+        timing=_timing(k("timing"), merged["timing"]),
         figures=figs,
         expect=exps,
     )
 
 
 def parse_study(text: str, path: str = "<string>") -> Study:
-    """Parse and validate the text of a study file."""
-    ctx = _Ctx(path)
+    """Parse and validate the text of a study file.
+
+    Parameters
+    ----------
+    text : str
+        The TOML text.
+    path : str, optional
+        The file it came from, named by every error.
+
+    Returns
+    -------
+    Study
+        Frozen and validated; ``study.expand`` turns its scenes into cases.
+
+    Raises
+    ------
+    ConfigError
+        ``"<path>: <key path>: <what is wrong>"``; for a TOML syntax error, the line
+        and column.
+    """
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise ConfigError(f"TOML syntax error: {e}", path=path) from None
-    _check_keys(ctx, "", data, ("study", "defaults", "scenes", "run"))
+    try:
+        return _study(data, text, str(path))
+    except ConfigError as e:  # the validators name the key; add the file
+        raise (e if e.path else e.in_file(path)) from None
+
+
+def _study(data: dict, text: str, path: str) -> Study:
+    check_keys(data, "", ("study", "defaults", "scenes", "run"))
     st = data.get("study")
     if st is None:
-        ctx.fail("study", "missing the [study] table (it needs at least name = \"...\")")
-    _check_keys(ctx, "study", st, ("name", "description", "out"))
+        fail("study", "missing the [study] table (it needs at least name = \"...\")")
+    check_keys(st, "study", ("name", "description", "out"))
     if "name" not in st:
-        ctx.fail("study", "missing required key 'name'")
-    name = _str(ctx, "study.name", st["name"])
-    if not _NAME_RE.match(name):
-        ctx.fail("study.name", f"study names may hold letters, digits, '_', '-', '.'; got {name!r}")
-    defaults = data.get("defaults", {})
-    _check_keys(ctx, "defaults", defaults, _DEFAULTABLE)
+        fail("study", "missing required key 'name'")
+    name = _name(st["name"], "study.name", "study")
+    defaults = check_keys(data.get("defaults", {}), "defaults", _DEFAULTABLE)
     scenes_raw = data.get("scenes")
     if not scenes_raw:
-        ctx.fail("scenes", "no [[scenes]] given; a study needs at least one scene")
+        fail("scenes", "no [[scenes]] given; a study needs at least one scene")
     if not isinstance(scenes_raw, list):
-        ctx.fail("scenes", "expected a list of tables ([[scenes]])")
-    scenes = tuple(_scene(ctx, i, s, defaults) for i, s in enumerate(scenes_raw))
+        fail("scenes", "expected a list of tables ([[scenes]])")
+    scenes = tuple(_scene(i, s, defaults) for i, s in enumerate(scenes_raw))
     names = [s.name for s in scenes]
     for i, n in enumerate(names):
         if n in names[:i]:
-            ctx.fail(f"scenes[{i}].name", f"scene name {n!r} is used twice")
+            fail(f"scenes[{i}].name", f"scene name {n!r} is used twice")
     out = st.get("out")
     if out is not None:
-        _str(ctx, "study.out", out)
-    return Study(name=name, description=_str(ctx, "study.description", st.get("description", "")),
-                 out=out, path=str(path), text=text, scenes=scenes,
-                 run=_run_table(ctx, data.get("run", {})))
+        string(out, "study.out")
+    return Study(name=name, description=string(st.get("description", ""), "study.description"),
+                 out=out, path=path, text=text, scenes=scenes,
+                 run=_run_table(data.get("run", {})))
 
 
-def _run_table(ctx, raw):
+def _run_table(raw):
     """[run]: where the cases run (command-line options win over it)."""
-    _check_keys(ctx, "run", raw, ("executor", "scheduler", "jobs", "threads_per_worker",
-                                  "exclusive_timing", "retries"))
+    check_keys(raw, "run", ("executor", "scheduler", "jobs", "threads_per_worker",
+                            "exclusive_timing", "retries"))
     out = {}
     if "executor" in raw:
-        out["executor"] = _choice(ctx, "run.executor", raw["executor"],
-                                  ("inprocess", "processes", "dask"), "executor")
+        out["executor"] = choice(raw["executor"], "run.executor",
+                                 ("inprocess", "processes", "dask"), "executor")
     if "scheduler" in raw:
-        out["scheduler"] = _str(ctx, "run.scheduler", raw["scheduler"])
+        out["scheduler"] = string(raw["scheduler"], "run.scheduler")
     for k in ("jobs", "threads_per_worker"):
         if k in raw:
-            out[k] = _int(ctx, f"run.{k}", raw[k], lo=1)
+            out[k] = integer(raw[k], f"run.{k}", lo=1)
     if "retries" in raw:
-        out["retries"] = _int(ctx, "run.retries", raw["retries"], lo=0)
+        out["retries"] = integer(raw["retries"], "run.retries", lo=0)
     if "exclusive_timing" in raw:
-        if not isinstance(raw["exclusive_timing"], bool):
-            ctx.fail("run.exclusive_timing", f"expected true or false; got {raw['exclusive_timing']!r}")
-        out["exclusive_timing"] = raw["exclusive_timing"]
+        out["exclusive_timing"] = boolean(raw["exclusive_timing"], "run.exclusive_timing")
     return out
 
 
 def reduced(study: Study, max_levels: int | None = None, budget_s: float | None = None) -> Study:
-    """The same study with only the ``max_levels`` coarsest dx of each scene and/or
-    another timing budget (a quick run); the config text is kept, marked as reduced."""
+    """The same study, made quicker to run.
+
+    Parameters
+    ----------
+    study : Study
+        A loaded study.
+    max_levels : int, optional
+        Keep only the ``max_levels`` coarsest dx of each scene.
+    budget_s : float, optional
+        Another timing budget for every scene.
+
+    Returns
+    -------
+    Study
+        ``study`` itself when both are None; otherwise a copy whose config text is
+        kept, with a first line saying it was reduced and how.
+    """
     if max_levels is None and budget_s is None:
         return study
     scenes = []
@@ -416,7 +425,24 @@ def reduced(study: Study, max_levels: int | None = None, budget_s: float | None 
 
 
 def load_study(path) -> Study:
-    """Read and validate a study file (see the module docstring)."""
+    """Read and validate a study file (see the module docstring).
+
+    Parameters
+    ----------
+    path : str or path
+        A TOML study file.
+
+    Returns
+    -------
+    Study
+        As :func:`parse_study`.  Loading does not import matplotlib (the figure
+        entries are checked by sphconv.figures; tests/test_config.py holds it to that).
+
+    Raises
+    ------
+    ConfigError
+        Naming the file: it is missing or unreadable, or as :func:`parse_study`.
+    """
     p = Path(path)
     try:
         text = p.read_text(encoding="utf-8")

@@ -17,5 +17,10 @@ class ConfigError(UserError):
         if key:
             where += f"{key}: "
         super().__init__(where + message)
+        self.message = message
         self.path = path
         self.key = key
+
+    def in_file(self, path: str) -> "ConfigError":
+        """The same error, named in the file ``path`` (a validator raises without one)."""
+        return ConfigError(self.message, path=path, key=self.key)

@@ -12,10 +12,12 @@ scalar functions of ``q = |r| / h >= 0``:
 and the constants ``kappa`` (natural support radius in units of h) and
 ``sigma`` (the 1D normalisation, so that the kernel integrates to one).
 
-Jitted code reaches a shape through the kernel's index in the registry (Numba
-cannot cache code that takes jitted functions as arguments across processes):
-``shape_w(kid, q)`` and ``shape_dw(kid, q)`` branch on it per value, ``pair_table``
-once per block of particles.
+Jitted code reaches a shape through the kernel's index ``kid`` in the registry (Numba
+cannot cache code that takes jitted functions as arguments across processes).  One
+jitted helper, ``_with_shapes``, maps an index to the two functions, with one branch
+per kernel; an index with no branch raises ValueError (in jitted code too), never a
+silent default.  ``shape_w(kid, q)`` and ``shape_dw(kid, q)`` go through it per value,
+``pair_table`` (what the gradient routines call) once per block of particles.
 
 Overriding kappa (the paper's kappa is a parameter) stretches the shape so its
 support becomes ``kappa_new * h`` while it still integrates to one::
@@ -31,20 +33,23 @@ values of every unordered pair ``(b, b + k)`` in one vectorisable loop per offse
 pair (half the evaluations, and a loop free of the ``kid`` branch that SIMD can run).
 
 To add a kernel, write its two jitted functions, add one ``Kernel`` line to
-``_KERNEL_LIST`` and one branch each to ``shape_w``, ``shape_dw`` and ``pair_table``,
-all in this file.
+``_KERNEL_LIST`` and one branch to ``_with_shapes`` (same position), all in this file;
+tests/test_kernels.py then checks ``pair_table`` for it against ``Kernel.w`` and
+``Kernel.dw``, and tests/reference.py needs its textbook formula.
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
 
-from numba import njit, uint64
+from numba import uint64
+
+from ._jit import jit
 
 __all__ = ["Kernel", "KERNELS", "get_kernel", "pair_table"]
 
 
-@njit(cache=True)
+@jit
 def _cubic_w(q):
     if q < 1.0:
         return 1.0 - 1.5 * q * q + 0.75 * q * q * q
@@ -54,7 +59,7 @@ def _cubic_w(q):
     return 0.0
 
 
-@njit(cache=True)
+@jit
 def _cubic_dw(q):
     if q < 1.0:
         return -3.0 * q + 2.25 * q * q
@@ -64,7 +69,7 @@ def _cubic_dw(q):
     return 0.0
 
 
-@njit(cache=True)
+@jit
 def _quintic_w(q):
     if q >= 3.0:
         return 0.0
@@ -79,7 +84,7 @@ def _quintic_w(q):
     return v
 
 
-@njit(cache=True)
+@jit
 def _quintic_dw(q):
     if q >= 3.0:
         return 0.0
@@ -95,7 +100,7 @@ def _quintic_dw(q):
 
 
 # Wendland functions for d = 1, written in s = q / 2 on the support q < 2.
-@njit(cache=True)
+@jit
 def _wendland_c2_w(q):
     if q >= 2.0:
         return 0.0
@@ -104,7 +109,7 @@ def _wendland_c2_w(q):
     return t * t * t * (1.0 + 3.0 * s)
 
 
-@njit(cache=True)
+@jit
 def _wendland_c2_dw(q):
     if q >= 2.0:
         return 0.0
@@ -113,7 +118,7 @@ def _wendland_c2_dw(q):
     return -6.0 * s * t * t
 
 
-@njit(cache=True)
+@jit
 def _wendland_c4_w(q):
     if q >= 2.0:
         return 0.0
@@ -123,7 +128,7 @@ def _wendland_c4_w(q):
     return t2 * t2 * t * (1.0 + 5.0 * s + 8.0 * s * s)
 
 
-@njit(cache=True)
+@jit
 def _wendland_c4_dw(q):
     if q >= 2.0:
         return 0.0
@@ -133,7 +138,7 @@ def _wendland_c4_dw(q):
     return -7.0 * s * (1.0 + 4.0 * s) * t2 * t2
 
 
-@njit(cache=True)
+@jit
 def _wendland_c6_w(q):
     if q >= 2.0:
         return 0.0
@@ -144,7 +149,7 @@ def _wendland_c6_w(q):
     return t4 * t2 * t * (1.0 + s * (7.0 + s * (19.0 + 21.0 * s)))
 
 
-@njit(cache=True)
+@jit
 def _wendland_c6_dw(q):
     if q >= 2.0:
         return 0.0
@@ -158,7 +163,7 @@ _GAUSS_CUT = 3.0
 _GAUSS_TAIL = math.exp(-_GAUSS_CUT * _GAUSS_CUT)
 
 
-@njit(cache=True)
+@jit
 def _gaussian_w(q):
     # Shifted by its value at the cut so that it is continuous there.
     if q >= 3.0:
@@ -166,46 +171,62 @@ def _gaussian_w(q):
     return math.exp(-q * q) - _GAUSS_TAIL
 
 
-@njit(cache=True)
+@jit
 def _gaussian_dw(q):
     if q >= 3.0:
         return 0.0
     return -2.0 * q * math.exp(-q * q)
 
 
-@njit(cache=True)
+@jit(inline=True)
+def _with_shapes(kid, use, args):
+    """``use(w, dw, args)`` with the shape functions of the kernel of registry index
+    ``kid``: the one place that maps an index to functions.
+
+    One branch per entry of ``_KERNEL_LIST``, in its order; an index without a branch
+    raises ValueError, so a kernel added to the registry but not here fails loudly
+    (tests/test_kernels.py runs ``pair_table`` for every registered kernel) instead of
+    computing another kernel's values.
+    """
+    if kid == 0:
+        return use(_cubic_w, _cubic_dw, args)
+    elif kid == 1:
+        return use(_quintic_w, _quintic_dw, args)
+    elif kid == 2:
+        return use(_wendland_c2_w, _wendland_c2_dw, args)
+    elif kid == 3:
+        return use(_wendland_c4_w, _wendland_c4_dw, args)
+    elif kid == 4:
+        return use(_wendland_c6_w, _wendland_c6_dw, args)
+    elif kid == 5:
+        return use(_gaussian_w, _gaussian_dw, args)
+    else:
+        raise ValueError("unknown kernel index: no branch in kernels._with_shapes")
+
+
+@jit(inline=True)
+def _use_w(w, dw, args):
+    return w(args[0])
+
+
+@jit(inline=True)
+def _use_dw(w, dw, args):
+    return dw(args[0])
+
+
+@jit
 def shape_w(kid, q):
     """w(q) of the kernel with registry index ``kid`` (the order of ``KERNELS``)."""
-    if kid == 0:
-        return _cubic_w(q)
-    if kid == 1:
-        return _quintic_w(q)
-    if kid == 2:
-        return _wendland_c2_w(q)
-    if kid == 3:
-        return _wendland_c4_w(q)
-    if kid == 4:
-        return _wendland_c6_w(q)
-    return _gaussian_w(q)
+    return _with_shapes(kid, _use_w, (q,))
 
 
-@njit(cache=True)
+@jit
 def shape_dw(kid, q):
     """dw/dq of the kernel with registry index ``kid``."""
-    if kid == 0:
-        return _cubic_dw(q)
-    if kid == 1:
-        return _quintic_dw(q)
-    if kid == 2:
-        return _wendland_c2_dw(q)
-    if kid == 3:
-        return _wendland_c4_dw(q)
-    if kid == 4:
-        return _wendland_c6_dw(q)
-    return _gaussian_dw(q)
+    return _with_shapes(kid, _use_dw, (q,))
 
 
-@njit(inline="always")
+@jit(inline=True)
 def _fill_rows(x, h, qscale, c0, c1, kmax, S, Wt, Dt, w, dw, with_w):
     """Rows k = 0..kmax of the pair table for the bases b in [c0, c1) (see pair_table)."""
     n = uint64(x.size)
@@ -237,15 +258,16 @@ def _fill_rows(x, h, qscale, c0, c1, kmax, S, Wt, Dt, w, dw, with_w):
                 Wt[row + (b - first)] = wv
 
 
-@njit(inline="always")
-def _fill(x, h, qscale, c0, c1, kmax, S, Wt, Dt, w, dw, with_w):
+@jit(inline=True)
+def _use_fill(w, dw, args):
+    x, h, qscale, c0, c1, kmax, S, Wt, Dt, with_w = args
     if with_w:
         _fill_rows(x, h, qscale, c0, c1, kmax, S, Wt, Dt, w, dw, True)
     else:
         _fill_rows(x, h, qscale, c0, c1, kmax, S, Wt, Dt, w, dw, False)
 
 
-@njit(cache=True, error_model="numpy")
+@jit
 def pair_table(kid, x, h, qscale, c0, c1, kmax, S, Wt, Dt, with_w):
     """Shape values of the unordered pairs (b, b + k), b in [c0, c1), 0 <= k <= kmax.
 
@@ -254,20 +276,9 @@ def pair_table(kid, x, h, qscale, c0, c1, kmax, S, Wt, Dt, with_w):
     ``with_w``, ``Wt[e] = w(|S[e]| qscale)`` for every ``b + k < x.size``: exactly the
     numbers the per-pair formula gives, since ``x_i - x_j = -(x_j - x_i)`` in floating
     point (x finite, as validated by the API).  The kernel branch is taken once per
-    call, outside the loops.
+    call, outside the loops.  ValueError for an index with no kernel.
     """
-    if kid == 0:
-        _fill(x, h, qscale, c0, c1, kmax, S, Wt, Dt, _cubic_w, _cubic_dw, with_w)
-    elif kid == 1:
-        _fill(x, h, qscale, c0, c1, kmax, S, Wt, Dt, _quintic_w, _quintic_dw, with_w)
-    elif kid == 2:
-        _fill(x, h, qscale, c0, c1, kmax, S, Wt, Dt, _wendland_c2_w, _wendland_c2_dw, with_w)
-    elif kid == 3:
-        _fill(x, h, qscale, c0, c1, kmax, S, Wt, Dt, _wendland_c4_w, _wendland_c4_dw, with_w)
-    elif kid == 4:
-        _fill(x, h, qscale, c0, c1, kmax, S, Wt, Dt, _wendland_c6_w, _wendland_c6_dw, with_w)
-    else:
-        _fill(x, h, qscale, c0, c1, kmax, S, Wt, Dt, _gaussian_w, _gaussian_dw, with_w)
+    _with_shapes(kid, _use_fill, (x, h, qscale, c0, c1, kmax, S, Wt, Dt, with_w))
 
 
 @dataclass(frozen=True)
@@ -317,7 +328,7 @@ _KERNEL_LIST = (
                "exp(-q^2) - exp(-9), cut at q = 3 and renormalised"),
 )
 # Jitted code cannot cache calls through function arguments across processes, so
-# the kernels reach it as an index: shape_w / shape_dw branch on it in this order.
+# the kernels reach it as an index: _with_shapes branches on it in this order.
 KERNELS: dict[str, Kernel] = {
     k.name: Kernel(k.name, k.w, k.dw, k.kappa, k.sigma, k.note, kid)
     for kid, k in enumerate(_KERNEL_LIST)

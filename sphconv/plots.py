@@ -4,7 +4,9 @@
 that :func:`sphconv.analysis.write_slopes` writes (it writes them first when they are
 missing or older than ``cases.parquet``), and draws, for every scene, the figures the
 scene asks for in its TOML ``figures`` list (default ``["rmse_dx"]``) into
-``<results_dir>/figures/<scene>_<name>.<format>``.
+``<results_dir>/figures/<scene>_<name>.<format>``.  What a ``figures`` entry may say,
+and its validation, live in :mod:`sphconv.figures` (which does not import
+matplotlib); this module registers the drawing of each kind in :data:`FIGURES`.
 
 Figure kinds (:data:`FIGURES`)
 ------------------------------
@@ -20,28 +22,14 @@ Figure kinds (:data:`FIGURES`)
 * ``time_n``    run time against particle count, log-log, with the min-max spread of
   the repeats as error bars and a grey O(N) reference.
 
-Figure entries
---------------
-A ``figures`` entry is a kind name or a table::
-
-    figures = ["rmse_dx", {kind = "rmse_time"},
-               {kind = "rmse_dx", y = "rmse_interior", title = "Interior only"}]
-
-Keys: ``kind`` (required), ``y`` (the column on the y axis: an error column for
-rmse_dx and rmse_time, default "rmse"; a time column for time_n, default "time_s"),
-``title`` (replaces the scene title) and ``name`` (the file name part; default the
-kind, or ``<kind>_<y>`` when y is not the default).  :func:`validate_figure` checks an
-entry and returns it normalised with every key filled in.
-
-Colours and markers come from a fixed map of method names (:data:`METHOD_STYLES`), so
-a method looks the same in every figure; red is kept for failures.
+Colours and markers come from a fixed map of method names
+(:data:`sphconv.figures.METHOD_STYLES`), so a method looks the same in every figure;
+red is kept for failures.
 """
 from __future__ import annotations
 
 import json
 import math
-import re
-import zlib
 from pathlib import Path
 
 import matplotlib
@@ -53,144 +41,38 @@ import pandas as pd  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
 
-from .analysis import BROKEN_STATUSES, ERROR_COLUMNS, SERIES_KEYS, write_slopes  # noqa: E402
-from .errors import ConfigError, UserError  # noqa: E402
-from .util import did_you_mean  # noqa: E402
+from .analysis import write_slopes  # noqa: E402
+from .errors import UserError  # noqa: E402
+from .figures import (FAIL_COLOUR, FIGURE_KINDS, FORMATS, METHOD_STYLES,  # noqa: E402
+                      figure_path, method_style, validate_figure, validate_figures)
+from .series import expand_layout_params, reader_keys  # noqa: E402
+from .statuses import BROKEN_STATUSES  # noqa: E402
+from .util import did_you_mean, fmt_value, unknown_name  # noqa: E402
 
 __all__ = ["FIGURES", "METHOD_STYLES", "FORMATS", "method_style", "validate_figure",
            "validate_figures", "figure_path", "plot_results"]
 
-FORMATS = ("png", "pdf", "svg")
-TIME_COLUMNS = ("time_s", "time_min_s", "time_max_s")
-
-#: method -> (colour, marker); red is reserved for singular and failed cases.
-METHOD_STYLES = {
-    "sph": ("#7f7f7f", "v"),
-    "sph_diff": ("#8c564b", "^"),
-    "kgc": ("#1f77b4", "o"),
-    "cgck": ("#ff7f0e", "s"),
-    "rk1": ("#2ca02c", "D"),
-    "rk2": ("#9467bd", "*"),
-    "rk1_solve": ("#bcbd22", "d"),
-    "rk2_solve": ("#e377c2", "P"),
-    "rk0": ("#555555", "<"),
-    "rk3": ("#17becf", "X"),
-    "rk4": ("#1a3a8a", "h"),
-    "rk5": ("#006d5b", "p"),
-    "rk6": ("#b8860b", ">"),
-}
-_FALLBACK_COLOURS = ("#393b79", "#637939", "#8c6d31", "#7b4173", "#3182bd", "#31a354",
-                     "#756bb1", "#636363")
-_FALLBACK_MARKERS = ("o", "s", "D", "^", "v", "P", "X", "h")
 _LINESTYLES = ("-", "--", ":", "-.", (0, (5, 1, 1, 1, 1, 1)), (0, (1, 3)), (0, (8, 2)),
                (0, (3, 1, 1, 1)))
-_FAIL_COLOUR = "#d62728"
 _FLOOR_NEAR = 100.0  # draw a series' round-off floor when its error comes this close to it
 _RC = {"axes.grid": True, "grid.alpha": 0.3, "grid.linewidth": 0.5,
        "svg.hashsalt": "sphconv", "svg.fonttype": "none", "legend.fontsize": 7.5, "axes.titlesize": 10}
 
 
-def method_style(method: str) -> tuple[str, str]:
-    """(colour, marker) of a method; unknown names get a stable pick from a fallback palette."""
-    if method in METHOD_STYLES:
-        return METHOD_STYLES[method]
-    k = zlib.crc32(str(method).encode())
-    return _FALLBACK_COLOURS[k % len(_FALLBACK_COLOURS)], _FALLBACK_MARKERS[k % 7]
+# ------------------------------------------------------------------ series styles
 
 
-# ------------------------------------------------------------------ registry
-
-FIGURES: dict = {}
-_Y = {}  # kind -> (default y, allowed y)
-
-
-def _figure(name, y_default, y_allowed):
-    def register(fn):
-        FIGURES[name] = fn
-        _Y[name] = (y_default, tuple(y_allowed))
-        return fn
-    return register
-
-
-_FIGURE_KEYS = ("kind", "y", "title", "name")
-
-
-def validate_figure(entry, key: str) -> dict:
-    """Check one ``figures`` entry; return ``{kind, y, title, name}`` with defaults filled.
-
-    Raises ConfigError(message, key=...) naming the key for an unknown kind or key or
-    a value of the wrong type.  Idempotent: a normalised entry validates to itself.
-    """
-    if isinstance(entry, str):
-        entry = {"kind": entry}
-    if not isinstance(entry, dict):
-        raise ConfigError(f"expected a figure kind or a table like {{kind = \"rmse_dx\"}}; "
-                          f"got {entry!r}", key=key)
-    for k in entry:
-        if k not in _FIGURE_KEYS:
-            raise ConfigError(f"unknown figure key {k!r}{did_you_mean(k, _FIGURE_KEYS)}; "
-                              f"allowed: {', '.join(_FIGURE_KEYS)}", key=f"{key}.{k}")
-    kind = entry.get("kind")
-    if kind is None:
-        raise ConfigError(f"a figure table needs kind = one of {', '.join(FIGURES)}", key=key)
-    if kind not in FIGURES:
-        raise ConfigError(f"unknown figure kind {kind!r}{did_you_mean(kind, FIGURES)}; "
-                          f"allowed: {', '.join(FIGURES)}", key=f"{key}.kind")
-    y_default, y_allowed = _Y[kind]
-    y = entry.get("y", y_default)
-    if y not in y_allowed:
-        raise ConfigError(f"y = {y!r} is not a column figure {kind!r} can draw"
-                          f"{did_you_mean(y, y_allowed)}; allowed: {', '.join(y_allowed)}",
-                          key=f"{key}.y")
-    title = entry.get("title")
-    if title is not None and not isinstance(title, str):
-        raise ConfigError(f"title must be a string; got {title!r}", key=f"{key}.title")
-    name = entry.get("name") or (kind if y == y_default else f"{kind}_{y}")
-    if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z0-9_.-]+", name):
-        raise ConfigError(f"name must be letters, digits, '_', '.' or '-' (it names the file); "
-                          f"got {name!r}", key=f"{key}.name")
-    return {"kind": kind, "y": y, "title": title, "name": name}
-
-
-def validate_figures(entries, key: str) -> list[dict]:
-    """Validate a whole ``figures`` list; two entries may not write the same file."""
-    if not isinstance(entries, (list, tuple)):
-        raise ConfigError(f"expected a list of figures; got {entries!r}", key=key)
-    out, seen = [], {}
-    for j, e in enumerate(entries):
-        spec = validate_figure(e, f"{key}[{j}]")
-        if spec["name"] in seen:
-            raise ConfigError(f"figure name {spec['name']!r} is already used by {key}"
-                              f"[{seen[spec['name']]}]; give one of them name = \"...\"",
-                              key=f"{key}[{j}]")
-        seen[spec["name"]] = j
-        out.append(spec)
-    return out
-
-
-def _safe(name: str) -> str:
-    return re.sub(r"[^A-Za-z0-9_.-]+", "_", str(name))
-
-
-def figure_path(results_dir, scene: str, name: str, fmt: str = "png") -> Path:
-    """Where the figure ``name`` of ``scene`` goes: <results_dir>/figures/<scene>_<name>.<fmt>."""
-    return Path(results_dir) / "figures" / f"{_safe(scene)}_{name}.{fmt}"
-
-
-# ------------------------------------------------------------------ shared drawing
-
-
-def _fmt(v) -> str:
-    if isinstance(v, (float, np.floating)):
-        return f"{float(v):g}"
-    return str(v)
+def _sort_key(v):
+    if isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool):
+        return (0, float(v), "")
+    return (1, 0.0, str(v))
 
 
 class _Styler:
     """Labels and styles of the series of one scene (same in all its figures)."""
 
     def __init__(self, points: pd.DataFrame):
-        keys = [k for k in SERIES_KEYS if k in points.columns and k not in ("scene", "method")]
+        keys = [k for k in reader_keys(drop=("scene", "method")) if k in points.columns]
         first = points.drop_duplicates("series_id")
         self.varying = [k for k in keys if first[k].nunique(dropna=False) > 1]
         self._raw = {r["series_id"]: tuple(r[k] for k in self.varying) for _, r in first.iterrows()}
@@ -210,7 +92,7 @@ class _Styler:
             yield sid, groups[sid]
 
     def _variant(self, row) -> tuple:
-        return tuple((k, _fmt(row[k])) for k in self.varying)
+        return tuple((k, fmt_value(row[k])) for k in self.varying)
 
     def label(self, row) -> str:
         parts = [str(row.get("method", ""))]
@@ -223,13 +105,29 @@ class _Styler:
         return {"color": colour, "marker": marker, "linestyle": self._ls[self._variant(row)]}
 
 
-def _sort_key(v):
-    if isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool):
-        return (0, float(v), "")
-    return (1, 0.0, str(v))
+# ------------------------------------------------------------------ legend entries
+
+
+def _series_handle(st: dict) -> Line2D:
+    """The legend line of a series: its colour, line style and marker."""
+    return Line2D([], [], color=st["color"], linestyle=st["linestyle"], marker=st["marker"],
+                  markersize=5)
+
+
+def _broken_entry() -> tuple:
+    """The legend entry of the red crosses (singular, non-finite or failed cases)."""
+    return (Line2D([], [], linestyle="none", marker="x", color=FAIL_COLOUR,
+                   markeredgewidth=1.6), "singular / non-finite / failed")
+
+
+def _reference_entry(label: str) -> tuple:
+    """The legend entry of a dashed grey reference line (round-off floor, O(N))."""
+    return Line2D([], [], color="0.55", linestyle="--", linewidth=0.8), label
 
 
 def _slope_text(s) -> str:
+    """The legend text of a slopes row: 'p=2.00 [1.98, 2.02]', 'exact (round-off)' or
+    'no slope (why)'.  claims/select.py has its own (longer) text for a verdict."""
     if s is None:
         return ""
     reason = str(s.get("reason", "") or "")
@@ -245,17 +143,30 @@ def _slope_text(s) -> str:
     return f"p={slope:.2f}"
 
 
+# ------------------------------------------------------------------ shared drawing
+
+
+def _log_axes(fig):
+    ax = fig.add_subplot(111)
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    return ax
+
+
 def _mark_broken(ax, x):
     """Red crosses on the bottom axis at the given x (data) positions."""
     x = np.asarray(x, dtype=float)
     x = x[np.isfinite(x) & (x > 0)]
     if x.size:
-        ax.plot(x, np.full(x.size, 0.03), linestyle="none", marker="x", color=_FAIL_COLOUR,
+        ax.plot(x, np.full(x.size, 0.03), linestyle="none", marker="x", color=FAIL_COLOUR,
                 markersize=7, markeredgewidth=1.6, transform=ax.get_xaxis_transform(),
                 clip_on=False, zorder=5)
 
 
-def _finish(ax, fig, handles, labels, extra):
+def _finish(ax, spec, data, subtitle, handles, labels, extra):
+    """Title, axis-side legend (series, then ``extra`` entries), and a note on empty axes."""
+    title = spec.get("title") or data["scene"].get("title") or data["scene"].get("name", "")
+    ax.set_title(f"{title}\n{subtitle}")
     handles = list(handles) + [h for h, _ in extra]
     labels = list(labels) + [lab for _, lab in extra]
     if handles:
@@ -292,87 +203,77 @@ def _triangle(ax, slope_values, xs, ys):
             va="top", ha="center")
 
 
-def _title(ax, spec, scene, subtitle):
-    title = spec.get("title") or scene.get("title") or scene.get("name", "")
-    ax.set_title(f"{title}\n{subtitle}")
-
-
 # ------------------------------------------------------------------ figure kinds
 
 
-@_figure("rmse_dx", "rmse", ERROR_COLUMNS)
+def _error_series(ax, g, st) -> dict:
+    """Draw one series of rmse_dx; return what it showed (for the legend and triangle)."""
+    ok = g[(g["mark"].isin(["used", "roundoff", "preasymptotic", "no_fit"])) & (g["value"] > 0)]
+    ax.plot(ok["dx"], ok["value"], color=st["color"], linestyle=st["linestyle"],
+            linewidth=1.2, marker="none")
+    used = ok[ok["mark"] == "used"]
+    out = ok[ok["mark"] != "used"]
+    ax.plot(used["dx"], used["value"], linestyle="none", marker=st["marker"],
+            color=st["color"], markersize=5)
+    ax.plot(out["dx"], out["value"], linestyle="none", marker=st["marker"],
+            markerfacecolor="none", markeredgecolor=st["color"], markersize=5)
+    fb = ok[ok["status"] == "fallback"]
+    ax.plot(fb["dx"], fb["value"], linestyle="none", marker="+", color="black",
+            markersize=8, markeredgewidth=1.0, zorder=4)
+    broken = g[g["mark"].isin(BROKEN_STATUSES)]
+    _mark_broken(ax, broken["dx"])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        near = (ok["value"] / ok["roundoff_floor"]).min() if not ok.empty else math.inf
+    floor = math.isfinite(near) and near < _FLOOR_NEAR
+    if floor:
+        ax.plot(g["dx"], g["roundoff_floor"], color="0.55", linestyle="--", linewidth=0.8,
+                label=None, zorder=0)
+    return {"hollow": not out.empty, "broken": not broken.empty, "fallback": not fb.empty,
+            "floor": floor, "xs": list(used["dx"]), "ys": list(used["value"])}
+
+
 def _rmse_dx(fig, data, spec):
-    ax = fig.add_subplot(111)
-    ax.set_xscale("log")
-    ax.set_yscale("log")
+    ax = _log_axes(fig)
     pts, sl, styler = data["points"], data["slopes"], data["styler"]
     y = spec["y"]
     pts = pts[pts["column"] == y]
     sl = sl[sl["column"] == y].set_index("series_id") if not sl.empty else sl
     handles, labels, fitted, xs, ys = [], [], [], [], []
-    floor_drawn = hollow_seen = broken_seen = fallback_seen = False
+    seen = {"hollow": False, "broken": False, "fallback": False, "floor": False}
     for sid, g in styler.series(pts):
         g = g.sort_values("dx")
         row = g.iloc[0]
         st = styler.style(row)
         s = sl.loc[sid] if sid in getattr(sl, "index", []) else None
-        ok = g[(g["mark"].isin(["used", "roundoff", "preasymptotic", "no_fit"]))
-               & (g["value"] > 0)]
-        ax.plot(ok["dx"], ok["value"], color=st["color"], linestyle=st["linestyle"],
-                linewidth=1.2, marker="none")
-        used = ok[ok["mark"] == "used"]
-        out = ok[ok["mark"] != "used"]
-        ax.plot(used["dx"], used["value"], linestyle="none", marker=st["marker"],
-                color=st["color"], markersize=5)
-        ax.plot(out["dx"], out["value"], linestyle="none", marker=st["marker"],
-                markerfacecolor="none", markeredgecolor=st["color"], markersize=5)
-        hollow_seen |= not out.empty
-        fb = ok[ok["status"] == "fallback"]
-        ax.plot(fb["dx"], fb["value"], linestyle="none", marker="+", color="black",
-                markersize=8, markeredgewidth=1.0, zorder=4)
-        fallback_seen |= not fb.empty
-        broken = g[g["mark"].isin(BROKEN_STATUSES)]
-        _mark_broken(ax, broken["dx"])
-        broken_seen |= not broken.empty
-        xs += list(used["dx"])
-        ys += list(used["value"])
-        with np.errstate(divide="ignore", invalid="ignore"):
-            near = (ok["value"] / ok["roundoff_floor"]).min() if not ok.empty else math.inf
-        if math.isfinite(near) and near < _FLOOR_NEAR:
-            ax.plot(g["dx"], g["roundoff_floor"], color="0.55", linestyle="--", linewidth=0.8,
-                    label=None, zorder=0)
-            floor_drawn = True
-        handle = Line2D([], [], color=st["color"], linestyle=st["linestyle"],
-                        marker=st["marker"], markersize=5)
-        handles.append(handle)
+        shown = _error_series(ax, g, st)
+        for k in seen:
+            seen[k] |= shown[k]
+        xs += shown["xs"]
+        ys += shown["ys"]
+        handles.append(_series_handle(st))
         labels.append(f"{styler.label(row)}: {_slope_text(s)}")
         if s is not None:
             fitted.append(float(s["slope"]))
     _triangle(ax, fitted, xs, ys)
     extra = []
-    if hollow_seen:
+    if seen["hollow"]:
         extra.append((Line2D([], [], linestyle="none", marker="o", markerfacecolor="none",
                              markeredgecolor="0.3"), "hollow: outside fit window"))
-    if broken_seen:
-        extra.append((Line2D([], [], linestyle="none", marker="x", color=_FAIL_COLOUR,
-                             markeredgewidth=1.6), "singular / non-finite / failed"))
-    if fallback_seen:
+    if seen["broken"]:
+        extra.append(_broken_entry())
+    if seen["fallback"]:
         extra.append((Line2D([], [], linestyle="none", marker="+", color="black",
                              markersize=8), "singular particles given the fallback (counted)"))
-    if floor_drawn:
-        extra.append((Line2D([], [], color="0.55", linestyle="--", linewidth=0.8),
-                      "round-off floor"))
+    if seen["floor"]:
+        extra.append(_reference_entry("round-off floor"))
     ax.set_xlabel("dx")
     ax.set_ylabel(y)
-    _title(ax, spec, data["scene"], f"{y} against dx; p = fitted slope [95% interval]")
-    _finish(ax, fig, handles, labels, extra)
+    _finish(ax, spec, data, f"{y} against dx; p = fitted slope [95% interval]",
+            handles, labels, extra)
 
 
-@_figure("rmse_time", "rmse", ERROR_COLUMNS)
 def _rmse_time(fig, data, spec):
-    ax = fig.add_subplot(111)
-    ax.set_xscale("log")
-    ax.set_yscale("log")
+    ax = _log_axes(fig)
     pts, styler = data["points"], data["styler"]
     y = spec["y"]
     pts = pts[pts["column"] == y]
@@ -388,8 +289,7 @@ def _rmse_time(fig, data, spec):
         broken = g[g["mark"].isin(BROKEN_STATUSES)]
         _mark_broken(ax, broken["time_s"])
         broken_seen |= not broken.empty
-        handles.append(Line2D([], [], color=st["color"], linestyle=st["linestyle"],
-                              marker=st["marker"], markersize=5))
+        handles.append(_series_handle(st))
         labels.append(styler.label(row))
     front = pts[pts["on_front"].astype(bool) & (pts["value"] > 0)].sort_values("time_s")
     extra = []
@@ -401,19 +301,14 @@ def _rmse_time(fig, data, spec):
         extra.append((Line2D([], [], color="black", linestyle="--", marker="o",
                              markerfacecolor="none", linewidth=0.9), "Pareto front"))
     if broken_seen:
-        extra.append((Line2D([], [], linestyle="none", marker="x", color=_FAIL_COLOUR,
-                             markeredgewidth=1.6), "singular / non-finite / failed"))
+        extra.append(_broken_entry())
     ax.set_xlabel("time of one gradient evaluation [s] (median of repeats)")
     ax.set_ylabel(y)
-    _title(ax, spec, data["scene"], f"work precision: {y} against run time")
-    _finish(ax, fig, handles, labels, extra)
+    _finish(ax, spec, data, f"work precision: {y} against run time", handles, labels, extra)
 
 
-@_figure("time_n", "time_s", TIME_COLUMNS)
 def _time_n(fig, data, spec):
-    ax = fig.add_subplot(111)
-    ax.set_xscale("log")
-    ax.set_yscale("log")
+    ax = _log_axes(fig)
     pts, styler = data["points"], data["styler"]
     y = spec["y"]
     # timings do not depend on the error column: take one column's copy of the points
@@ -424,9 +319,9 @@ def _time_n(fig, data, spec):
     for sid, g in styler.series(pts):
         g = g.sort_values("n_particles")
         g = g[np.isfinite(g[y]) & (g[y] > 0) & np.isfinite(g["n_particles"])]
-        row = g.iloc[0] if not g.empty else None
-        if row is None:
+        if g.empty:
             continue
+        row = g.iloc[0]
         st = styler.style(row)
         kw = {}
         if y == "time_s" and {"time_min_s", "time_max_s"} <= set(g.columns):
@@ -439,12 +334,11 @@ def _time_n(fig, data, spec):
         broken = g[g["mark"].isin(BROKEN_STATUSES)]
         if not broken.empty:
             ax.plot(broken["n_particles"], broken[y], linestyle="none", marker="x",
-                    color=_FAIL_COLOUR, markersize=7, markeredgewidth=1.6, zorder=5)
+                    color=FAIL_COLOUR, markersize=7, markeredgewidth=1.6, zorder=5)
             broken_seen = True
         ns += list(g["n_particles"])
         ts += list(g[y])
-        handles.append(Line2D([], [], color=st["color"], linestyle=st["linestyle"],
-                              marker=st["marker"], markersize=5))
+        handles.append(_series_handle(st))
         labels.append(styler.label(row))
     extra = []
     if len(ns) >= 2:
@@ -453,15 +347,18 @@ def _time_n(fig, data, spec):
         n0, t0 = n.max(), float(np.median(t[n == n.max()]))
         nn = np.array([n.min(), n.max()])
         ax.plot(nn, t0 * nn / n0, color="0.55", linestyle="--", linewidth=0.8, zorder=0)
-        extra.append((Line2D([], [], color="0.55", linestyle="--", linewidth=0.8),
-                      "O(N) reference"))
+        extra.append(_reference_entry("O(N) reference"))
     if broken_seen:
-        extra.append((Line2D([], [], linestyle="none", marker="x", color=_FAIL_COLOUR,
-                             markeredgewidth=1.6), "singular / non-finite / failed"))
+        extra.append(_broken_entry())
     ax.set_xlabel("number of particles N")
     ax.set_ylabel(f"{y} [s]")
-    _title(ax, spec, data["scene"], f"run time ({y}) against particle count")
-    _finish(ax, fig, handles, labels, extra)
+    _finish(ax, spec, data, f"run time ({y}) against particle count", handles, labels, extra)
+
+
+#: figure kind -> the function that draws it, ``draw(fig, data, spec)``; the kinds and
+#: their y columns are declared in sphconv.figures.FIGURE_KINDS.
+FIGURES = {"rmse_dx": _rmse_dx, "rmse_time": _rmse_time, "time_n": _time_n}
+assert set(FIGURES) == set(FIGURE_KINDS), "plots.FIGURES and figures.FIGURE_KINDS disagree"
 
 
 # ------------------------------------------------------------------ driver
@@ -491,62 +388,91 @@ def _unique(specs: list[dict]) -> list[dict]:
     return out
 
 
-def plot_results(results_dir, formats=("png", "pdf"), scenes=None) -> list[Path]:
-    """Draw every figure every scene of the run asks for; return the paths written.
+def _scenes(root: Path, points: pd.DataFrame, wanted) -> list[dict]:
+    """The manifest's scenes, plus any scene of the tables it lacks, restricted to
+    ``wanted`` (names; an unknown one is a UserError)."""
+    manifest = {}
+    if (root / "manifest.json").exists():
+        manifest = json.loads((root / "manifest.json").read_text())
+    scenes = list(manifest.get("scenes") or [])
+    known = {s.get("name") for s in scenes}
+    if "scene" in points.columns:
+        scenes += [{"name": n} for n in points["scene"].drop_duplicates() if n not in known]
+    if wanted is None:
+        return scenes
+    names = [s.get("name") for s in scenes]
+    for w in wanted:
+        if w not in names:
+            raise UserError(f"no scene {w!r} in {root}{did_you_mean(w, names)}; "
+                            f"scenes: {', '.join(map(str, names))}")
+    return [s for s in scenes if s.get("name") in wanted]
 
-    ``scenes`` (names) restricts the drawing to those scenes; an unknown name is a
-    UserError.
+
+def _draw_scene(root, i, scene, points, slopes, formats) -> list[Path]:
+    """Every figure of one scene, in every format; the paths written."""
+    name = scene.get("name")
+    specs = _unique([validate_figure(f, f"scenes[{i}].figures[{j}]")
+                     for j, f in enumerate(scene.get("figures") or ["rmse_dx"])])
+    sp = points[points["scene"] == name] if "scene" in points.columns else points
+    ss = slopes[slopes["scene"] == name] if "scene" in slopes.columns else slopes
+    data = {"scene": scene, "points": sp, "slopes": ss,
+            "styler": _Styler(sp) if not sp.empty else None}
+    written = []
+    for spec in specs:
+        fig = Figure(figsize=(8.0, 4.8), layout="constrained")
+        if sp.empty:
+            ax = fig.add_subplot(111)
+            ax.text(0.5, 0.5, f"scene {name!r} has no cases", ha="center",
+                    transform=ax.transAxes)
+        else:
+            FIGURES[spec["kind"]](fig, data, spec)
+        for fmt in formats:
+            path = figure_path(root, name, spec["name"], fmt)
+            meta = {"png": {"Software": None}, "pdf": {"CreationDate": None},
+                    "svg": {"Date": None}}[fmt]
+            fig.savefig(path, dpi=150, metadata=meta)
+            written.append(path)
+    return written
+
+
+def plot_results(results_dir, formats=("png", "pdf"), scenes=None) -> list[Path]:
+    """Draw every figure every scene of a finished run asks for.
+
+    Parameters
+    ----------
+    results_dir : str or path
+        The run: manifest.json and cases.parquet (the points and slopes tables are
+        written first when they are missing or older than the cases).
+    formats : str or tuple of str, optional
+        File formats, from :data:`FORMATS`.
+    scenes : iterable of str, optional
+        Draw only these scenes (default all: the manifest's, and any other scene of
+        the tables, with the default figure).
+
+    Returns
+    -------
+    list of Path
+        The files written, ``<results_dir>/figures/<scene>_<name>.<format>``.
+
+    Raises
+    ------
+    UserError
+        For an unknown format or scene name.
     """
     root = Path(results_dir)
     if isinstance(formats, str):
         formats = (formats,)
     for fmt in formats:
         if fmt not in FORMATS:
-            raise UserError(f"unknown figure format {fmt!r}{did_you_mean(fmt, FORMATS)}; "
-                            f"allowed: {', '.join(FORMATS)}")
+            raise UserError(unknown_name("figure format", fmt, FORMATS))
     if _tables_stale(root):
         write_slopes(root)
-    points = _read_table(root, "points")
+    points = expand_layout_params(_read_table(root, "points"))
     slopes = _read_table(root, "slopes")
-    manifest = {}
-    if (root / "manifest.json").exists():
-        manifest = json.loads((root / "manifest.json").read_text())
-    wanted = scenes
-    scenes = list(manifest.get("scenes") or [])
-    known = {s.get("name") for s in scenes}
-    if "scene" in points.columns:
-        scenes += [{"name": n} for n in points["scene"].drop_duplicates() if n not in known]
-    if wanted is not None:
-        names = [s.get("name") for s in scenes]
-        for w in wanted:
-            if w not in names:
-                raise UserError(f"no scene {w!r} in {root}{did_you_mean(w, names)}; "
-                                f"scenes: {', '.join(map(str, names))}")
-        scenes = [s for s in scenes if s.get("name") in wanted]
-    out_dir = root / "figures"
-    out_dir.mkdir(parents=True, exist_ok=True)
+    chosen = _scenes(root, points, scenes)
+    (root / "figures").mkdir(parents=True, exist_ok=True)
     written = []
     with matplotlib.rc_context(_RC):
-        for i, scene in enumerate(scenes):
-            name = scene.get("name")
-            specs = _unique([validate_figure(f, f"scenes[{i}].figures[{j}]")
-                             for j, f in enumerate(scene.get("figures") or ["rmse_dx"])])
-            sp = points[points["scene"] == name] if "scene" in points.columns else points
-            ss = slopes[slopes["scene"] == name] if "scene" in slopes.columns else slopes
-            data = {"scene": scene, "points": sp, "slopes": ss,
-                    "styler": _Styler(sp) if not sp.empty else None}
-            for spec in specs:
-                fig = Figure(figsize=(8.0, 4.8), layout="constrained")
-                if sp.empty:
-                    ax = fig.add_subplot(111)
-                    ax.text(0.5, 0.5, f"scene {name!r} has no cases", ha="center",
-                            transform=ax.transAxes)
-                else:
-                    FIGURES[spec["kind"]](fig, data, spec)
-                for fmt in formats:
-                    path = figure_path(root, name, spec["name"], fmt)
-                    meta = {"png": {"Software": None}, "pdf": {"CreationDate": None},
-                            "svg": {"Date": None}}[fmt]
-                    fig.savefig(path, dpi=150, metadata=meta)
-                    written.append(path)
+        for i, scene in enumerate(chosen):
+            written += _draw_scene(root, i, scene, points, slopes, formats)
     return written

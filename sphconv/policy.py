@@ -13,7 +13,7 @@ Contract
                 of the moment system, singular values below ``s_max / cond_limit``
                 dropped; counted.
 
-``apply_policy(policy, method, prepared, f, h, cond_limit, res)`` changes
+``apply_policy(policy, method, prepared, f, cond_limit, res)`` changes
 ``res.grad`` in place at flagged particles and returns ``(n_fixed, used)``;
 ``res.flag`` keeps the original flags so the singular count stays visible.
 """
@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .api import run_prepared
+from .api import Prepared, evaluate_into
 from .methods import METHODS
 
 __all__ = ["POLICIES", "FALLBACK", "apply_policy", "check_policy"]
@@ -41,33 +41,43 @@ def check_policy(policy: str, method: str) -> str | None:
     return None
 
 
-def apply_policy(policy, method, prepared, f, h, cond_limit, res):
+def apply_policy(policy, method, prepared: Prepared, f, cond_limit, res):
+    """Apply ``policy`` to the flagged particles of ``res`` (``method`` on ``prepared``, field
+    ``f`` of shape (n,), already validated); return ``(n_fixed, used)`` (module docstring)."""
     bad = res.flag != 0
     if policy == "nan" or not bad.any():
         return 0, ""
     if policy == "fallback":
-        used, name = [], method
-        todo = bad.copy()
-        while todo.any() and name in FALLBACK:
-            name = FALLBACK[name]
-            sub = run_prepared(name, prepared, f, h, cond_limit)
-            take = todo & (sub.flag == 0)
-            res.grad[take] = sub.grad[take]
-            todo &= ~take
-            used.append(name)
-        return int(np.count_nonzero(bad & ~todo)), ",".join(used)
+        return _fallback(method, prepared, f, cond_limit, res, bad)
     if policy == "lstsq":
         order = METHODS[method].order
         for i in np.flatnonzero(bad):
-            res.grad[i] = _lstsq_gradient(prepared, f, h, order, cond_limit, int(i))
+            res.grad[i] = _lstsq_gradient(prepared, f, order, cond_limit, int(i))
         return int(np.count_nonzero(bad & np.isfinite(res.grad))), "lstsq"
     raise ValueError(check_policy(policy, method))
 
 
-def _lstsq_gradient(prepared, f, h, p, cond_limit, i):
+def _fallback(method, prepared, f, cond_limit, res, bad):
+    """Fill ``bad`` particles from the ``FALLBACK`` chain until finite; ``(n_fixed, used)``."""
+    used, name = [], method
+    f = np.ascontiguousarray(f, dtype=np.float64)  # no copy for a float64 field
+    todo = bad.copy()
+    while todo.any() and name in FALLBACK:
+        name = FALLBACK[name]
+        sub = prepared.new_result()
+        evaluate_into(prepared, METHODS[name], f, cond_limit, sub)
+        take = todo & (sub.flag == 0)
+        res.grad[take] = sub.grad[take]
+        todo &= ~take
+        used.append(name)
+    return int(np.count_nonzero(bad & ~todo)), ",".join(used)
+
+
+def _lstsq_gradient(prepared: Prepared, f, p, cond_limit, i):
     """Minimum-norm reproducing-kernel gradient at particle i (slow, for few particles)."""
-    x, vol, kern, qscale, norm, lo, hi = prepared
-    j = np.arange(lo[i], hi[i])
+    x, vol, h, kern = prepared.x, prepared.volume, prepared.h, prepared.kernel
+    qscale, norm = prepared.qscale, prepared.norm
+    j = np.arange(prepared.neighbours.lo[i], prepared.neighbours.hi[i])
     s = (x[i] - x[j]) / h
     q = np.abs(s) * qscale
     w = np.array([kern.w(v) for v in q])

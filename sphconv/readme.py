@@ -26,11 +26,42 @@ def _pattern(name):
 
 
 def block(text: str, name: str) -> str | None:
+    """The body of the generated block ``name`` of a README.
+
+    Parameters
+    ----------
+    text : str
+        The README's text.
+    name : str
+        A block name (a key of :data:`BLOCKS`).
+
+    Returns
+    -------
+    str or None
+        The text between the block's BEGIN and END lines (each line ending with a
+        newline), or None when the README has no such block.
+    """
     m = _pattern(name).search(text)
     return None if m is None else m.group(2)
 
 
 def splice(text: str, root: Path) -> str:
+    """The README's text with each generated block replaced by the file it shows.
+
+    Parameters
+    ----------
+    text : str
+        The README's text.
+    root : Path
+        The repository root, which the paths of :data:`BLOCKS` are relative to.
+
+    Returns
+    -------
+    str
+        ``text`` with the body of every block whose file exists set to that file's
+        text (with one final newline); blocks whose file is missing are left as
+        they are.
+    """
     for name, rel in BLOCKS.items():
         path = root / rel
         if path.exists() and _pattern(name).search(text):
@@ -40,6 +71,15 @@ def splice(text: str, root: Path) -> str:
 
 
 def main(argv=None):
+    """``python -m sphconv.readme [ROOT]``: rewrite the README's generated blocks.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        ``[ROOT]``, the repository root (default the current folder).
+
+    Writes ``ROOT/README.md`` only when a block changed, and says so.
+    """
     root = Path(argv[0] if argv else ".")
     readme = root / "README.md"
     old = readme.read_text()

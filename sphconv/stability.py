@@ -2,19 +2,13 @@
 
 Each cell names the worst status over the scene's cases of that method, with how many
 cases had it, e.g. ``singular 5/10``; ``-`` where the scene did not run the method.
-The statuses, best to worst: ok, roundoff, fallback, singular, nonfinite, failed.
+"Worst" is in the one order of ``sphconv.statuses.STATUSES`` (best first: roundoff, ok,
+fallback, singular, nonfinite, failed), so a cell is ``roundoff`` only when every case
+of it is, and a cell of ok and roundoff cases reads ``ok k/n``.
 """
 from __future__ import annotations
 
-STATUS_ORDER = ("ok", "roundoff", "fallback", "singular", "nonfinite", "failed")
-LEGEND = {
-    "ok": "every particle finite; error above the round-off floor",
-    "roundoff": "every particle finite; error within 10x of the estimated round-off floor",
-    "fallback": "some particles flagged, given a value by the scene's singular policy (counted)",
-    "singular": "some particles flagged (too few neighbours, singular or ill-conditioned): NaN there, counted",
-    "nonfinite": "a non-finite gradient that no flag explains (a bug if it ever appears)",
-    "failed": "the case raised an exception (message recorded); the run went on",
-}
+from .statuses import STATUS_LEGEND, worst_status
 
 
 def stability_matrix(cases) -> str:
@@ -29,11 +23,11 @@ def stability_matrix(cases) -> str:
             if sub.empty:
                 cells.append("-")
                 continue
-            worst = max(sub["status"], key=STATUS_ORDER.index)
+            worst = worst_status(sub["status"])
             n = int((sub["status"] == worst).sum())
             cells.append(worst if n == len(sub) else f"{worst} {n}/{len(sub)}")
         lines.append(f"| {scene} | " + " | ".join(cells) + " |")
-    legend = "\n".join(f"- **{k}**: {v}" for k, v in LEGEND.items())
+    legend = "\n".join(f"- **{k}**: {v}" for k, v in STATUS_LEGEND.items())
     return "\n".join(lines) + "\n\n" + legend + "\n"
 
 

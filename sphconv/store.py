@@ -2,15 +2,27 @@
 
 Layout of ``results/<study>/``::
 
-    cases.parquet, cases.csv   one row per (scene, case), the same rows in both
-    manifest.json              config text and hash, git commit, versions, machine, times
+    cases.parquet, cases.csv   one row per (scene, case), the same rows in both; the
+                               columns are declared in sphconv.schema
+    manifest.json              schema version, config text and hash, git commit,
+                               versions, machine, times
     cache/cases.jsonl          one line per finished case, each with a checksum
     particles/<case_id>.parquet  per-particle values, for cases asked with --particles
     .lock                      held by a running ``sphconv run``
 
-Every table is written to a temporary file and renamed into place, so a crash
+Every table is written to a temporary file and renamed into place
+(:func:`atomic_write`, the one writer of every table under results/), so a crash
 never leaves a half-written table.  A cache line whose checksum does not match
 is reported and its case recomputed, never used.
+
+Versions
+--------
+The manifest records ``schema_version`` (:data:`sphconv.schema.SCHEMA_VERSION`).
+:func:`read_cases`, the one reader of a cases table, upgrades a table of an older
+version as it reads it (``sphconv.schema.upgrade``), so ``plot``, ``check`` and
+``matrix`` read results written by older code.  A run into a folder of an older
+version rewrites its tables in the current version; its cached cases cannot be
+reused (their keys hash the old case fields), so they are computed again.
 """
 from __future__ import annotations
 
@@ -18,20 +30,25 @@ import datetime as _dt
 import hashlib
 import json
 import os
-import platform
 import socket
-import subprocess
-import sys
 from pathlib import Path
 
 from .errors import UserError
+from .machine import machine_info
+from .schema import SCHEMA_VERSION, infer_version, upgrade
 
-__all__ = ["Store", "FORMAT_VERSION", "read_cases", "read_manifest", "machine_info"]
+__all__ = ["Store", "SCHEMA_VERSION", "read_cases", "read_manifest", "machine_info",
+           "atomic_write", "write_table", "manifest_version"]
 
-FORMAT_VERSION = 1
+#: Schema versions this code reads (older ones are upgraded by sphconv.schema.upgrade).
+_READABLE = tuple(range(1, SCHEMA_VERSION + 1))
 
 
-def _atomic_write(path: Path, write):
+def atomic_write(path: Path, write):
+    """Write ``path`` through ``write(tmp)`` on a temporary file renamed into place:
+    readers see the old file or the new one, never a part (``os.replace`` is atomic
+    within a folder).  The temporary file is removed if ``write`` raises."""
+    path = Path(path)
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
     try:
         write(tmp)
@@ -63,10 +80,13 @@ class Store:
         self.cache_path = self.root / "cache" / "cases.jsonl"
         self.lock_path = self.root / ".lock"
         self._locked = False
+        #: The schema version of the folder's tables when ``prepare`` found an older one.
+        self.older_version = None
 
     # ---------------------------------------------------------- safety checks
     def prepare(self):
-        """Create the folder, check it is writable and of a compatible format."""
+        """Create the folder, check it is writable and of a format this code writes or
+        upgrades (an older version sets ``older_version``; a run rewrites its tables)."""
         if self.root.exists() and not self.root.is_dir():
             raise UserError(f"output folder {self.root} exists and is not a folder; choose another --out")
         try:
@@ -77,16 +97,20 @@ class Store:
         except OSError as e:
             raise UserError(f"cannot write to the output folder {self.root}: {e.strerror or e}; "
                             "choose a writable --out") from None
+        self.older_version = None
         manifest = self.root / "manifest.json"
         if manifest.exists():
             try:
-                fmt = json.loads(manifest.read_text()).get("format_version")
-            except (OSError, ValueError):
+                fmt = manifest_version(json.loads(manifest.read_text()))
+            except (OSError, ValueError, AttributeError):
                 fmt = "unreadable"
-            if fmt != FORMAT_VERSION:
+            if fmt in _READABLE and fmt != SCHEMA_VERSION:
+                self.older_version = fmt  # run_study says that it rewrites the tables
+            elif fmt != SCHEMA_VERSION:
                 raise UserError(
                     f"{self.root} holds results of an incompatible sphconv format ({fmt!r}, this "
-                    f"version writes {FORMAT_VERSION}); use another --out or delete that folder")
+                    f"version writes {SCHEMA_VERSION} and reads {_READABLE[0]} to "
+                    f"{SCHEMA_VERSION}); use another --out or delete that folder")
 
     def acquire(self):
         """Take the run lock, or raise UserError naming the run that holds it."""
@@ -172,16 +196,16 @@ class Store:
         df = pd.DataFrame({"x": x, "volume": vol, "f": f, "exact": exact, "gradient": res.grad,
                            "error": res.grad - exact, "cond": res.cond, "flag": res.flag,
                            "n_neighbours": res.n_neighbours})
-        _atomic_write(self.particles_path(key), lambda p: df.to_parquet(p, index=False))
+        atomic_write(self.particles_path(key), lambda p: df.to_parquet(p, index=False))
 
     def write_tables(self, rows: list[dict], study, extra: dict | None = None):
+        """Write cases.parquet, cases.csv (one row per dict of ``rows``) and the manifest."""
         import pandas as pd
 
         df = pd.DataFrame(rows)
-        _atomic_write(self.root / "cases.parquet", lambda p: df.to_parquet(p, index=False))
-        _atomic_write(self.root / "cases.csv", lambda p: df.to_csv(p, index=False))
+        write_table(df, self.root, "cases")
         manifest = {
-            "format_version": FORMAT_VERSION,
+            "schema_version": SCHEMA_VERSION,
             "study": study.name,
             "description": study.description,
             "config_path": study.path,
@@ -194,85 +218,66 @@ class Store:
             **(extra or {}),
             "written": _dt.datetime.now().astimezone().isoformat(timespec="seconds"),
         }
-        _atomic_write(self.root / "manifest.json",
+        atomic_write(self.root / "manifest.json",
                       lambda p: p.write_text(json.dumps(manifest, indent=2, default=str)))
 
 
-def _git_info():
-    here = Path(__file__).resolve().parent
-    try:
-        commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=here, capture_output=True,
-                                text=True, timeout=10).stdout.strip() or None
-        dirty = bool(subprocess.run(["git", "status", "--porcelain", "--", "."], cwd=here.parent,
-                                    capture_output=True, text=True, timeout=10).stdout.strip())
-    except (OSError, subprocess.SubprocessError):
-        commit, dirty = None, None
-    return commit, dirty
+def write_table(df, root, stem: str) -> list[Path]:
+    """Write ``df`` as ``<root>/<stem>.parquet`` and ``.csv`` (atomically); return the paths."""
+    out = []
+    for suffix, write in ((".parquet", lambda p: df.to_parquet(p, index=False)),
+                          (".csv", lambda p: df.to_csv(p, index=False))):
+        path = Path(root) / f"{stem}{suffix}"
+        atomic_write(path, write)
+        out.append(path)
+    return out
 
 
-def _cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
-
-
-def machine_info() -> dict:
-    """Versions, machine and thread count, as recorded in every manifest."""
-    import llvmlite
-    import numba
-    import numpy
-    import pandas
-    import pyarrow
-
-    from . import __version__
-
-    commit, dirty = _git_info()
-    return {
-        "sphconv_version": __version__,
-        "git_commit": commit,
-        "git_dirty": dirty,
-        "python": sys.version.split()[0],
-        "numpy": numpy.__version__,
-        "numba": numba.__version__,
-        "llvmlite": llvmlite.__version__,
-        "pandas": pandas.__version__,
-        "pyarrow": pyarrow.__version__,
-        "cpu": _cpu_model(),
-        "cores": os.cpu_count(),
-        "threads": numba.get_num_threads(),
-        "threading_layer": _threading_layer(),
-        "host": socket.gethostname(),
-        "platform": platform.platform(),
-    }
-
-
-def _threading_layer():
-    import numba
-
-    try:
-        return numba.threading_layer()
-    except ValueError:  # no parallel function has run yet
-        return None
+def manifest_version(manifest: dict):
+    """The schema version a manifest records (``format_version`` before version 2)."""
+    return manifest.get("schema_version", manifest.get("format_version"))
 
 
 def read_cases(results_dir):
-    """Read cases.parquet, with a clear error when it is missing or unreadable."""
+    """The cases table of a results folder, in the current schema.
+
+    Reads cases.parquet (cases.csv if there is no parquet file), fills a missing
+    ``message`` with "" and a missing ``status`` with "ok", and upgrades a table of an
+    older schema version: the version the manifest records, else the one its columns
+    show (``sphconv.schema.infer_version``).  Raises UserError, saying what to do, when
+    the table is missing, unreadable, or of a version this code cannot read.
+    """
     import pandas as pd
 
-    path = Path(results_dir) / "cases.parquet"
+    root = Path(results_dir)
+    path = root / "cases.parquet"
     if not path.exists():
-        raise UserError(f"no cases.parquet in {results_dir}; run `sphconv run CONFIG` first")
+        path = root / "cases.csv"
+    if not path.exists():
+        raise UserError(f"no cases.parquet or cases.csv in {root}; run `sphconv run CONFIG` first")
     try:
-        return pd.read_parquet(path)
-    except Exception as e:  # pyarrow raises several types for a damaged file
-        raise UserError(f"{path} is unreadable ({e}); run `sphconv run CONFIG` again to rewrite it") from None
+        df = pd.read_parquet(path) if path.suffix == ".parquet" else pd.read_csv(path)
+    except Exception as e:  # pyarrow and pandas raise several types for a damaged file
+        raise UserError(f"{path} is unreadable ({e}); run `sphconv run CONFIG` again to "
+                        "rewrite it from the cache") from None
+    version = (manifest_version(read_manifest(root)) if (root / "manifest.json").exists()
+               else None)
+    if version is None:  # no manifest, or one that records no version (written by hand)
+        version = infer_version(df.columns)
+    try:
+        df = upgrade(df, version)
+    except ValueError as e:
+        raise UserError(f"{path} cannot be read by this sphconv ({e}); run `sphconv run "
+                        "CONFIG` again to rewrite it, or use the sphconv that wrote it") from None
+    if "message" in df.columns:
+        df["message"] = df["message"].astype(object).where(df["message"].notna(), "").astype(str)
+    if "status" in df.columns:
+        df["status"] = df["status"].fillna("ok").astype(str)
+    return df
 
 
 def read_manifest(results_dir) -> dict:
+    """The manifest of a results folder; UserError when it is missing or unreadable."""
     path = Path(results_dir) / "manifest.json"
     if not path.exists():
         raise UserError(f"no manifest.json in {results_dir}; run `sphconv run CONFIG` first")

@@ -1,12 +1,75 @@
-"""Small helpers shared by the registries and the configuration reader."""
+"""Small helpers shared by the registries, the configuration reader and the report writers."""
 from __future__ import annotations
 
 import difflib
 
+import numpy as np
+
 
 def did_you_mean(name, allowed) -> str:
-    """Return ' (did you mean 'x'?)' for the closest allowed name, or ''."""
+    """The suggestion of the closest valid name, for an error message.
+
+    Parameters
+    ----------
+    name
+        The name given (a non-string gets no suggestion).
+    allowed : iterable of str
+        The valid names.
+
+    Returns
+    -------
+    str
+        ``" (did you mean 'x'?)"`` for the closest name of ``allowed`` (difflib ratio
+        at least 0.5), or ``""``.
+    """
     if not isinstance(name, str):
         return ""
     close = difflib.get_close_matches(name, list(allowed), n=1, cutoff=0.5)
     return f" (did you mean {close[0]!r}?)" if close else ""
+
+
+def unknown_name(what: str, name, allowed) -> str:
+    """The message for a name that is not in ``allowed``.
+
+    Parameters
+    ----------
+    what : str
+        What the name names ("kernel", "figure kind", "selection key", ...).
+    name
+        The name given.
+    allowed : iterable of str
+        The valid names, in the order they are listed.
+
+    Returns
+    -------
+    str
+        ``"unknown <what> '<name>' (did you mean 'x'?); allowed: a, b, c"``, the
+        suggestion only when a close name exists.
+    """
+    allowed = list(allowed)
+    return f"unknown {what} {name!r}{did_you_mean(name, allowed)}; allowed: {', '.join(allowed)}"
+
+
+def fmt_value(v, digits: int = 6) -> str:
+    """A table value as text: floats with ``digits`` significant digits (``%g``), lists
+    as ``[a, b]``, anything else with ``str``.
+
+    Parameters
+    ----------
+    v
+        A number, string or list of them (a list is formatted item by item).
+    digits : int, optional
+        Significant digits of a float; 6 (``%g``) for labels and messages.  A series
+        id wants more (12) so that two dx or eta values never print alike.
+
+    Returns
+    -------
+    str
+        E.g. ``fmt_value(0.1)`` -> ``"0.1"``, ``fmt_value(2.0)`` -> ``"2"``,
+        ``fmt_value([1.0, 2.5])`` -> ``"[1, 2.5]"``, ``fmt_value(float("nan"))`` -> ``"nan"``.
+    """
+    if isinstance(v, list):
+        return "[" + ", ".join(fmt_value(x, digits) for x in v) + "]"
+    if isinstance(v, (float, np.floating)):
+        return f"{float(v):.{digits}g}"
+    return str(v)

@@ -1,10 +1,11 @@
 """Slow, obviously-correct twins of sphconv's numerical core, for the tests only.
 
-Written from /work/shared/paper/paper.md and NOTES.md, not from sphconv/methods.py:
-one particle at a time, plain Python / NumPy / mpmath, brute-force neighbours,
-``r = x_i - x_j`` in physical units (no scaled offsets, no one-pass moment sums,
-no hand-written inverses).  Everything is generic over the number type, so the same
-code runs in float64, in complex arithmetic (complex step) and in mpmath at 50 digits.
+Written from the paper (/work/shared/paper/paper.md) and docs/conventions.md, not from
+sphconv/methods/: one particle at a time, plain Python / NumPy / mpmath, brute-force
+neighbours, ``r = x_i - x_j`` in physical units (no scaled offsets, no one-pass moment
+sums, no hand-written inverses).  Everything is generic over the number type, so the
+same code runs in float64, in complex arithmetic (complex step) and in mpmath at 50
+digits.
 
 Nothing here imports sphconv.methods or sphconv.neighbours; the only link to
 sphconv is the kernel *name*.
@@ -15,15 +16,18 @@ Contents
   normalisations, written from the textbook definitions (truncated-power form for the
   B-splines, product rule for the Wendland derivatives);
 * ``kernel_w`` / ``kernel_dw``: W(r, h) and dW/dx_i with the kappa override convention
-  of NOTES.md / kernels.py (the shape stretched to support kappa h, still of unit
-  integral);
+  of docs/conventions.md and kernels.py (the shape stretched to support kappa h, still
+  of unit integral);
 * ``brute_neighbours``: all j with abs(x_i - x_j) < R, self included;
 * the methods: eq. 3b (sph), eq. 6 with L = 1 (sph_diff), eqs 4-6 (kgc), eqs 7-12
   (cgck), and the reproducing kernel of order p from the moment conditions of
-  NOTES.md, sum_j V_j r_j^k W~_j(x) = delta_k0, solved with a dense solver;
+  docs/conventions.md, sum_j V_j r_j^k W~_j(x) = delta_k0, solved with a dense solver;
 * the paper's closed-form corrected kernels W1 (eqs 13-14) and W2 (eqs 16-18 with the
-  errata of NOTES.md) as *values* W~_j(x), for the complex-step check;
-* ``roundoff_bound``: the per-particle round-off scale the tests use.
+  errata of docs/conventions.md) as *values* W~_j(x), for the complex-step check;
+* ``roundoff_bound``: the per-particle round-off scale the tests use;
+* ``cholesky_lower``, ``chol_solve``, ``chol_inverse``, ``max_row_sum``: one small
+  matrix at a time in plain Python floats, the twins that sphconv.methods.linalg's
+  batched solves must match bit for bit (tests/test_linalg.py).
 """
 from __future__ import annotations
 
@@ -286,7 +290,8 @@ def rk_moments(P, X, nb, p, kname, kappa, drop_shift=False):
     M c = e0, M_mk = sum_j V_j t_j^(m+k) W_j.  Returns M, dM/dX, F, dF/dX with
     F_k = sum_j V_j f_j t_j^k W_j.  Derivatives by the product rule, t' = 1/h:
     d/dX [t^n W] = n t^(n-1) W / h + t^n W'.  ``drop_shift=True`` leaves the first term
-    out of dM/dX (the mistake NOTES.md warns about), for negative controls only.
+    out of dM/dX (the mistake docs/conventions.md warns about), for negative controls
+    only.
     """
     h = P.h
     n = p + 1
@@ -442,3 +447,64 @@ def roundoff_bound(x, f, h, n_neighbours, cond, radius):
     fmax = np.array([np.max(np.abs(f[nb])) for nb in nbs])
     c = np.where(np.isnan(cond), 1.0, np.asarray(cond, dtype=np.float64))
     return np.asarray(n_neighbours) * np.maximum(c, 1.0) * EPS * np.maximum(fmax, 1e-300) / h
+
+
+# ----------------------------------------------------------------- small dense solves
+#
+# Per-matrix twins of sphconv.methods.linalg, plain Python floats in the textbook
+# order (left-looking Cholesky; forward, then backward substitution, each sum taken
+# term by term in ascending index), so the batched versions must match them bit for bit.
+
+
+def cholesky_lower(mat):
+    """Lower L with L L^T = mat (list of lists), or None at a pivot that is not > 0."""
+    n = len(mat)
+    low = [[0.0] * n for _ in range(n)]
+    for k in range(n):
+        acc = mat[k][k]
+        for m in range(k):
+            acc -= low[k][m] * low[k][m]
+        if not acc > 0.0:
+            return None
+        low[k][k] = math.sqrt(acc)
+        for r in range(k + 1, n):
+            acc = mat[r][k]
+            for m in range(k):
+                acc -= low[r][m] * low[k][m]
+            low[r][k] = acc / low[k][k]
+    return low
+
+
+def chol_solve(low, rhs):
+    """x with (L L^T) x = rhs: L y = rhs, then L^T x = y."""
+    n = len(low)
+    y = [0.0] * n
+    for r in range(n):
+        acc = rhs[r]
+        for m in range(r):
+            acc -= low[r][m] * y[m]
+        y[r] = acc / low[r][r]
+    for r in range(n - 1, -1, -1):
+        acc = y[r]
+        for m in range(r + 1, n):
+            acc -= low[m][r] * y[m]
+        y[r] = acc / low[r][r]
+    return y
+
+
+def chol_inverse(low):
+    """(L L^T)^-1 as a list of rows, column c from chol_solve(L, e_c)."""
+    n = len(low)
+    cols = [chol_solve(low, [1.0 if r == c else 0.0 for r in range(n)]) for c in range(n)]
+    return [[cols[c][r] for c in range(n)] for r in range(n)]
+
+
+def max_row_sum(mat):
+    """max_r sum_c |mat[r][c]| (sums in ascending c): the 1-norm of a symmetric matrix."""
+    best = 0.0
+    for row in mat:
+        acc = 0.0
+        for v in row:
+            acc += abs(v)
+        best = max(best, acc)
+    return best

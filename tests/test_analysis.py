@@ -12,6 +12,8 @@ import pytest
 from sphconv import analysis
 from sphconv.analysis import (analyse, cheapest_table, fit_loglog, fit_points, slopes,
                               t_quantile, work_precision, write_slopes)
+from sphconv.statuses import worst_status
+from sphconv.store import read_cases
 
 DX = 0.1 * 0.5 ** np.arange(10)  # the paper's ladder: 0.1 halved nine times
 
@@ -307,4 +309,31 @@ def test_write_slopes_round_trips(tmp_path):
 
 def test_read_cases_falls_back_to_csv(tmp_path):
     pd.DataFrame(rows(DX ** 2)).to_csv(tmp_path / "cases.csv", index=False)
-    assert one(slopes(analysis.read_cases(tmp_path)))["slope"] == pytest.approx(2.0)
+    assert one(slopes(read_cases(tmp_path)))["slope"] == pytest.approx(2.0)
+
+
+@pytest.mark.parametrize("seed_statuses,point", [
+    (("ok", "roundoff"), "ok"),           # one seed above the floor: not round-off
+    (("roundoff", "roundoff"), "roundoff"),
+    (("fallback", "roundoff"), "fallback"),
+    (("ok", "failed"), "failed"),
+])
+def test_a_point_takes_the_worst_status_of_its_seeds_in_the_one_order(seed_statuses, point):
+    v = 1e-3 * (DX / DX[0]) ** 2
+    cases = pd.DataFrame(rows(v, seed=0, status=[seed_statuses[0]] * DX.size)
+                         + rows(v, seed=1, status=[seed_statuses[1]] * DX.size))
+    pts = fit_points(cases)
+    assert set(pts["status"]) == {point}
+    assert worst_status(seed_statuses) == point  # the same order as sphconv.statuses
+
+
+def test_layout_params_split_series_and_read_in_the_cheapest_table():
+    jit = [{**r, "layout": "jittered", "layout_params": p}
+           for p, scale in (('{"base": "nodes", "jitter": 0.1}', 1.0),
+                            ('{"base": "nodes", "jitter": 0.45}', 3.0))
+           for r in rows(scale * DX ** 2, time=1e-6 * scale / DX)]
+    cases = pd.DataFrame(jit)
+    sl = slopes(cases)
+    assert len(sl) == 2 and set(sl["layout_params"]) == {'{"base": "nodes", "jitter": 0.1}',
+                                                        '{"base": "nodes", "jitter": 0.45}'}
+    assert "base=nodes, jitter=0.1" in cheapest_table(cases, targets=[1e-2])

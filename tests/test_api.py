@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import doctest
 import math
+import re
+from pathlib import Path
 
 import numba
 import numpy as np
@@ -149,10 +151,70 @@ def test_prepare_and_run_prepared_equal_gradient(case):
     x, vol, f, h = case
     prepared = sphconv.prepare(x, vol, h)
     for method in METHODS:
-        a = sphconv.api.run_prepared(method, prepared, f, h)
+        a = sphconv.api.run_prepared(method, prepared, f)
         b = sphconv.gradient(method, x, vol, f, h)
         assert np.array_equal(a.grad, b.grad, equal_nan=True)
         assert np.array_equal(a.flag, b.flag)
+
+
+def test_prepare_returns_the_prepared_state(case):
+    x, vol, f, h = case
+    for kernel, kappa in (("cubic_spline", None), ("quintic_spline", 2.5)):
+        prep = sphconv.prepare(list(x), list(vol), h, kernel, kappa)
+        assert isinstance(prep, sphconv.api.Prepared)
+        assert prep.x.dtype == np.float64 and prep.x.shape == x.shape == prep.volume.shape
+        assert np.array_equal(prep.x, x) and np.array_equal(prep.volume, vol)
+        kern = sphconv.get_kernel(kernel)
+        assert prep.kernel is kern and type(prep.h) is float and prep.h == h
+        assert prep.kappa == (kern.kappa if kappa is None else kappa)
+        assert prep.radius == prep.kappa * h
+        assert (prep.qscale, prep.norm) == kern.scaled(kappa)
+        lo, hi = sphconv.windows(x, prep.radius)
+        assert np.array_equal(prep.neighbours.lo, lo) and np.array_equal(prep.neighbours.hi, hi)
+        assert np.array_equal(prep.neighbours.n_neighbours, hi - lo)
+        assert prep.neighbours.n_pairs == int((hi - lo).sum()) and prep.n == x.size
+    with pytest.raises(AttributeError):  # frozen: a Prepared cannot drift from its arrays
+        prep.h = 1.0
+
+
+def test_one_prepared_serves_every_method_field_and_cond_limit(case):
+    x, vol, f, h = case
+    prep = sphconv.prepare(x, vol, h)
+    for g in (f, np.sin(3.0 * x)):
+        for method in ("sph", "kgc", "rk2", "rk4"):
+            for cond_limit in (1e12, 10.0):
+                a = sphconv.api.run_prepared(method, prep, g, cond_limit)
+                b = sphconv.gradient(method, x, vol, g, h, cond_limit=cond_limit)
+                for name in ("grad", "cond", "flag", "n_neighbours"):
+                    assert np.array_equal(getattr(a, name), getattr(b, name), equal_nan=True)
+    # cond_limit=10 flags rk4 particles that 1e12 does not: the limit really reaches the call
+    assert sphconv.api.run_prepared("rk4", prep, f, 10.0).n_singular > \
+        sphconv.api.run_prepared("rk4", prep, f).n_singular
+
+
+def test_bind_call_rewrites_its_result_and_validates_once(case):
+    x, vol, f, h = case
+    prep = sphconv.prepare(x, vol, h)
+    call, res = sphconv.api.bind("rk2", prep, f)
+    call()
+    first = res.grad.copy()
+    res.grad[:] = 0.0
+    call()
+    assert np.array_equal(res.grad, first)
+    with pytest.raises(ValueError, match=r"f has 3 values but x has"):
+        sphconv.api.bind("rk2", prep, f[:3])
+    with pytest.raises(ValueError, match=r"cond_limit must be a positive number"):
+        sphconv.api.run_prepared("rk2", prep, f, 0.0)
+
+
+def test_evaluate_into_is_the_only_caller_of_a_routine():
+    # One place spells the routine's 14 arguments; a second copy could pass them in
+    # another order and still run.
+    root = Path(sphconv.__file__).resolve().parent
+    files = [*root.rglob("*.py"), *(root.parent / "benchmarks").glob("*.py")]
+    callers = sorted(str(p.relative_to(root.parent)) for p in files
+                     if re.search(r"\.routine\(", p.read_text()))
+    assert callers == ["sphconv/api.py"]
 
 
 def test_inputs_are_not_modified(case):
@@ -215,7 +277,7 @@ def test_thread_count_invariance(restore_threads):
     for threads in (1, n_max):
         numba.set_num_threads(threads)
         assert numba.get_num_threads() == threads
-        results[threads] = {m: sphconv.api.run_prepared(m, prepared, f, h) for m in METHODS}
+        results[threads] = {m: sphconv.api.run_prepared(m, prepared, f) for m in METHODS}
     n_flagged = 0
     for m in METHODS:
         a, b = results[1][m], results[n_max][m]

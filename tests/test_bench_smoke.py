@@ -11,7 +11,6 @@ import numpy as np
 import pytest
 
 import sphconv
-from sphconv.api import prepare
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/ is not installed
 from benchmarks import report  # noqa: E402
@@ -29,8 +28,9 @@ def test_numpy_reference_equals_rk2(layout, eta):
     h = eta / n
     f = np.cos(5 * x) + (x - 0.3) ** 3
     res = sphconv.gradient("rk2", x, vol, f, h)
-    xx, vv, kern, qscale, norm, lo, hi = prepare(x, vol, h)
-    grad, cond, flag = rk2_numpy(xx, vv, f, h, lo, hi, qscale, norm, 1e12)
+    p = sphconv.prepare(x, vol, h)
+    grad, cond, flag = rk2_numpy(p.x, p.volume, f, p.h, p.neighbours.lo, p.neighbours.hi,
+                                 p.qscale, p.norm, 1e12)
     np.testing.assert_array_equal(flag, res.flag)
     np.testing.assert_array_equal(grad, res.grad)  # NaN where flagged, in both
     np.testing.assert_array_equal(cond, res.cond)

@@ -397,3 +397,28 @@ def test_validation_errors_name_the_key(entry, key, match):
         validate_expectation(entry, K)
     assert err.value.key == key
     assert str(err.value).startswith(key + ":")
+
+
+# ------------------------------------------------------------------ layout parameters
+
+
+def test_layout_parameters_select_by_name_from_the_layout_params_column():
+    # tables of schema 2 hold jitter inside the JSON column layout_params; a claim still
+    # names it: jitter 0.1 has 1x the error of kgc's nodes, jitter 0.25 has 2x
+    rows = []
+    for jitter, coef in ((0.1, 1.0), (0.25, 2.0)):
+        for r in _rows("j", "power(p=2)", "kgc", 2.0, coef * DX ** 2):
+            del r["jitter"], r["ratio"]
+            r.update(layout="jittered", layout_params=json.dumps({"base": "nodes",
+                                                                  "jitter": jitter}))
+            rows.append(r)
+    cases = pd.DataFrame(rows)
+    m = passes(cases, "j", kind="max_rmse", select={"jitter": 0.1}, dx="coarsest", max=0.0101)
+    assert "jitter" not in m  # one series selected: nothing varies
+    fails(cases, "j", kind="max_rmse", select={"jitter": 0.25}, dx="coarsest", max=0.0101)
+    # factor 2 between the two jitters (+ float rounding), grouped by the parameter's name
+    m = passes(cases, "j", kind="agree", across="jitter", factor=2.0 + 1e-9)
+    assert "max ratio 2" in m
+    m = fails(cases, "j", kind="slope", select={"jitter": 0.3}, range=[1, 3])
+    assert "jitter in: 0.1, 0.25" in m
+    assert "jitter" in claims.SELECT_KEYS and "layout_params" not in claims.SELECT_KEYS

@@ -1,9 +1,15 @@
 """Configuration errors name the file, the key path, what was given and what is allowed."""
+import subprocess
+import sys
+from pathlib import Path
+
 import pytest
 
 from sphconv.config import load_study, parse_study
 from sphconv.errors import ConfigError
 from sphconv.study import expand
+
+ROOT = Path(__file__).resolve().parent.parent
 
 GOOD = """
 [study]
@@ -73,7 +79,7 @@ def test_seeds_only_multiply_seeded_layouts():
     ('functions = [{ name = "power", p = 2 }]', 'functions = [{ name = "power", p = 2.5 }]', "scenes[0].functions[0]", "whole number"),
     ('functions = [{ name = "power", p = 2 }]', 'functions = [{ name = "tanh", width = 0 }]', "scenes[0].functions[0]", "positive"),
     ('name = "s"', 'name = "s"\ntiming = { budget = 1 }', "scenes[0].timing.budget", "did you mean 'budget_s'"),
-    ('name = "s"', 'name = "s"\njitter = 0.5\nlayout = "jittered"', "scenes[0].jitter", "< 0.5"),
+    ('name = "s"', 'name = "s"\njitter = 0.5\nlayout = "jittered"', "scenes[0].jitter", "[0, 0.5)"),
     ('eta = [1.0, 2.0]', 'eta = { kgc = [1.0] }', "scenes[0].eta", "rk2"),
     ('[study]', '[studdy]', "studdy", "did you mean 'study'"),
 ])
@@ -105,3 +111,122 @@ def test_shipped_configs_load():
     for name in ("configs/smoke.toml", "configs/paper.toml"):
         study = load_study(name)
         assert study.scenes
+
+
+# ------------------------------------------------------------------ validators
+
+
+def test_errors_keep_the_key_and_gain_the_file():
+    # a validator raises with the key only; parse_study adds the file, keeping the key
+    with pytest.raises(ConfigError) as e:
+        parse_study(GOOD.replace("eta = [1.0, 2.0]", "eta = [1.0, -2.0]"), "cfg.toml")
+    assert (e.value.path, e.value.key) == ("cfg.toml", "scenes[0].eta[1]")
+    assert str(e.value) == "cfg.toml: scenes[0].eta[1]: must be positive; got -2.0"
+    # the same holds for the claims' and the figures' validators, called from config.py
+    bad_claim = GOOD + '[[scenes.expect]]\nkind = "slop"\nclaim = "c"\n'
+    with pytest.raises(ConfigError, match=r"^cfg\.toml: scenes\[0\]\.expect\[0\]\.kind: "
+                                          r"unknown kind 'slop' \(did you mean 'slope'\?\)") as e:
+        parse_study(bad_claim, "cfg.toml")
+    assert e.value.key == "scenes[0].expect[0].kind"
+    with pytest.raises(ConfigError, match=r"^cfg\.toml: scenes\[0\]\.figures\[0\]\.kind: "
+                                          r"unknown figure kind 'rmse_dz'"):
+        parse_study(GOOD.replace('name = "s"', 'name = "s"\nfigures = ["rmse_dz"]'), "cfg.toml")
+
+
+@pytest.mark.parametrize("old,new,where,what", [
+    ('name = "s"', 'name = "s"\ndomain = 2.0', "scenes[0].domain", "expected [a, b]"),
+    ('name = "s"', 'name = "s"\ndomain = [0.0, "b"]', "scenes[0].domain[1]", "expected a number"),
+    ('[study]\nname = "t"', '[study]\nname = "t"\n[run]\nexclusive_timing = 1',
+     "run.exclusive_timing", "true or false"),
+    ('[study]\nname = "t"', '[study]\nname = "t"\n[run]\njobs = 0', "run.jobs", ">= 1"),
+    ('[study]\nname = "t"', '[study]\nname = "t"\n[run]\nexecutor = "dusk"', "run.executor",
+     "did you mean 'dask'"),
+    ('[study]\nname = "t"', '[study]\nname = "t"\n[defaults]\nkernal = "cubic_spline"',
+     "defaults.kernal", "did you mean 'kernel'"),
+    ('methods = ["kgc", "rk2"]', 'methods = ["kgc", 3]', "scenes[0].methods[1]", "expected one of"),
+    ('name = "s"', 'name = "s/x"', "scenes[0].name", "scene names may hold"),
+])
+def test_more_errors_name_the_key(old, new, where, what):
+    assert old in GOOD
+    msg = _err(GOOD.replace(old, new))
+    assert msg.startswith(f"cfg.toml: {where}: "), msg
+    assert what in msg, msg
+
+
+def _imported_by_loading(config="configs/paper.toml"):
+    """The heavy modules a fresh interpreter holds after loading ``config``."""
+    code = ("import sys; from sphconv.config import load_study; "
+            f"load_study({config!r}); "
+            "print(' '.join(m for m in ('matplotlib', 'pandas') if m in sys.modules))")
+    done = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,
+                          text=True, check=True)
+    return done.stdout.split()
+
+
+def test_loading_a_study_does_not_import_matplotlib():
+    assert "matplotlib" not in _imported_by_loading()
+
+
+def test_loading_a_study_does_not_import_pandas():
+    assert "pandas" not in _imported_by_loading()
+
+
+# ------------------------------------------------------------------ layout parameters
+
+
+JITTERED = GOOD.replace('dx = {', 'layout = "jittered"\ndx = {')
+
+
+def test_every_layout_parameter_is_a_scene_key_with_the_registry_default():
+    from sphconv.config import SCENE_KEYS
+    from sphconv.particles import LAYOUTS
+
+    for lay in LAYOUTS.values():
+        for p in lay.params:
+            assert p.name in SCENE_KEYS
+    scene = parse_study(JITTERED).scenes[0]
+    assert scene.layout_params == ('{"base": "nodes", "jitter": 0.25}',)  # the defaults
+
+
+def test_a_list_sweeps_jitter_and_only_what_may_be_swept():
+    scene = parse_study(JITTERED.replace('name = "s"', 'name = "s"\njitter = [0.1, 0.45]\n'
+                                         'base = "cells"')).scenes[0]
+    assert scene.layout_params == ('{"base": "cells", "jitter": 0.1}',
+                                   '{"base": "cells", "jitter": 0.45}')
+    _, unique = expand(parse_study(JITTERED.replace('name = "s"', 'name = "s"\njitter = [0.1, 0.45]')))
+    assert len(unique) == 2 * 2 * 2 * 3  # the product grows by the two jitters
+    graded = GOOD.replace('dx = {', 'layout = "graded"\nratio = [1.1, 1.2]\ndx = {')
+    assert "takes one value" in _err(graded) and "scenes[0].ratio" in _err(graded)
+
+
+@pytest.mark.parametrize("line,where,what", [
+    ('jitter = [0.1, 0.7]', "scenes[0].jitter[1]", "[0, 0.5)"),
+    ('jitter = "a lot"', "scenes[0].jitter", "jitter must be"),
+    ('base = "grid"', "scenes[0].base", "one of 'nodes', 'cells'"),
+    ('jitter = []', "scenes[0].jitter", "must not be empty"),
+])
+def test_layout_parameter_errors_name_the_key(line, where, what):
+    msg = _err(JITTERED.replace('name = "s"', f'name = "s"\n{line}'))
+    assert msg.startswith("cfg.toml: ") and where in msg and what in msg, msg
+
+
+def test_parameters_of_other_layouts_are_ignored():
+    # [defaults] may set jitter for every scene; a nodes scene does not take it
+    scene = parse_study(GOOD.replace('name = "s"', 'name = "s"\njitter = 0.1')).scenes[0]
+    assert scene.layout_params == ("{}",)
+
+
+@pytest.mark.parametrize("name", ["paper", "stress"])
+def test_shipped_configs_give_the_committed_cases(name):
+    """The study files read as before: the cases of configs/<name>.toml, in order, are
+    those of the committed results/<name> (schema 1, upgraded by the reader)."""
+    from sphconv.schema import CASE_COLUMNS
+    from sphconv.store import read_cases
+
+    rows, _ = expand(load_study(f"configs/{name}.toml"))
+    committed = read_cases(f"results/{name}")
+    want = [(scene, *(getattr(case, c) for c in CASE_COLUMNS)) for scene, case in rows]
+    have = list(committed[["scene", *CASE_COLUMNS]].astype(object)
+                .itertuples(index=False, name=None))
+    assert len(have) == len(want)
+    assert have == want

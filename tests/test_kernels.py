@@ -13,7 +13,7 @@ import pytest
 
 import reference as ref
 import sphconv
-from sphconv.kernels import shape_dw, shape_w
+from sphconv.kernels import pair_table, shape_dw, shape_w
 
 EPS = np.finfo(np.float64).eps
 NAMES = list(sphconv.KERNELS)
@@ -48,13 +48,79 @@ def test_every_kernel_has_a_reference():
         assert kern.name == name
 
 
+def _table(kid, x, h, qscale, c0, c1, kmax, with_w):
+    """Run pair_table into fresh arrays (Wt pre-filled with a sentinel)."""
+    ncol = c1 - c0
+    S = np.full((kmax + 1) * ncol, np.nan)
+    Wt = np.full((kmax + 1) * ncol, -7.0)
+    Dt = np.full((kmax + 1) * ncol, np.nan)
+    pair_table(kid, x, h, qscale, c0, c1, kmax, S, Wt, Dt, with_w)
+    return S, Wt, Dt
+
+
 @pytest.mark.parametrize("name", NAMES)
-def test_registry_index_dispatches_to_the_same_shape(name):
-    # shape_w / shape_dw (what the jitted methods call) must reach this kernel's functions.
+@pytest.mark.parametrize("stretch", [None, 1.7])
+def test_pair_table_evaluates_this_kernel(name, stretch):
+    # pair_table is what every gradient routine calls: for the registry index of each
+    # kernel it must give exactly (bit for bit) the kernel's own w and dw at
+    # q = |x_b - x_(b+k)| / h * qscale, for every pair it covers, so a kernel registered
+    # without its dispatch branch (or with another kernel's) fails here.  Positions are
+    # spread so that q runs from 0 past the support end.
     kern = sphconv.KERNELS[name]
+    qscale = 1.0 if stretch is None else kern.scaled(kern.kappa * stretch)[0]
+    h = 0.3
+    x = np.sort(np.random.default_rng(1).uniform(0.0, 5.0 * kern.kappa * h / qscale, 40))
+    c0, c1, kmax = 3, 30, 9
+    S, Wt, Dt = _table(kern.kid, x, h, qscale, c0, c1, kmax, True)
+    ncol = c1 - c0
+    n_support = 0
+    for k in range(kmax + 1):
+        for b in range(c0, c1):
+            e = k * ncol + (b - c0)
+            s = (x[b] - x[b + k]) / h
+            q = abs(s) * qscale
+            assert S[e] == s and Wt[e] == kern.w(q) and Dt[e] == kern.dw(q), (k, b)
+            n_support += q < kern.kappa
+    assert 0 < n_support < (kmax + 1) * ncol  # inside and outside the support both seen
+    # with_w=False fills S and Dt the same and leaves Wt alone.
+    S2, Wt2, Dt2 = _table(kern.kid, x, h, qscale, c0, c1, kmax, False)
+    assert np.array_equal(S2, S) and np.array_equal(Dt2, Dt) and np.all(Wt2 == -7.0)
+    # shape_w / shape_dw go through the same dispatch.
     for q in np.linspace(0.0, kern.kappa * 1.1, 67):
         assert shape_w(kern.kid, q) == kern.w(q)
         assert shape_dw(kern.kid, q) == kern.dw(q)
+
+
+def test_pair_table_stops_at_the_last_particle():
+    # Pairs (b, b + k) with b + k past the end are not written (the rows keep their
+    # sentinel), and row 0 is each particle with itself: s = +0, w(0), dw(0).
+    kern = sphconv.KERNELS["cubic_spline"]
+    x = np.linspace(0.0, 1.0, 8)
+    S, Wt, Dt = _table(kern.kid, x, 0.2, 1.0, 4, 8, 3, True)
+    ncol = 4
+    assert np.all(S[:ncol] == 0.0) and not np.any(np.signbit(S[:ncol]))
+    assert np.all(Wt[:ncol] == kern.w(0.0)) and np.all(Dt[:ncol] == kern.dw(0.0))
+    for k in range(1, 4):
+        for b in range(4, 8):
+            e = k * ncol + (b - 4)
+            assert np.isnan(S[e]) == (b + k >= x.size), (k, b)
+
+
+def test_unknown_kernel_index_raises():
+    # One past the registry (and a negative index) must raise, not fall back to some
+    # kernel's values, both in the dispatch of pair_table and of shape_w / shape_dw.
+    x = np.linspace(0.0, 1.0, 5)
+    for kid in (len(sphconv.KERNELS), -1):
+        with pytest.raises(ValueError, match="unknown kernel index"):
+            _table(kid, x, 0.5, 1.0, 0, 5, 2, True)
+        with pytest.raises(ValueError, match="unknown kernel index"):
+            shape_w(kid, 0.5)
+        with pytest.raises(ValueError, match="unknown kernel index"):
+            shape_dw(kid, 0.5)
+
+
+def test_registry_indices_are_positions():
+    assert [k.kid for k in sphconv.KERNELS.values()] == list(range(len(sphconv.KERNELS)))
 
 
 @pytest.mark.parametrize("name", NAMES)

@@ -82,6 +82,8 @@ def test_registry_metadata_is_consistent():
         assert m.name == name
         assert m.form in ("plain", "closed", "solve")
         assert m.min_neighbours >= 1
+        # Only the 1D line engine exists so far; every method says so (rule 9).
+        assert m.engine == "line" and m.dims == (1,)
         if name.startswith("rk"):
             # Order p reproduces degree p and needs p + 1 points.
             assert m.degree == m.order == ref.rk_order(name)
@@ -260,8 +262,8 @@ def test_gradient_is_derivative_of_corrected_interpolant(method, layout, eta):
 @pytest.mark.parametrize("p", [1, 2])
 def test_complex_step_detects_the_dropped_moment_derivative(p):
     # Negative control for the test above: a gradient that drops k M_{k-1} from
-    # dM_k/dx (the NOTES.md pitfall) must miss the complex-step derivative by far more
-    # than the tolerance used there, at the boundary and inside.
+    # dM_k/dx (the docs/conventions.md pitfall) must miss the complex-step derivative by
+    # far more than the tolerance used there, at the boundary and inside.
     dx = 0.1
     x, vol = sphconv.make_particles("jittered", 0.0, 2.0, dx, seed=7)
     h = 2.0 * dx

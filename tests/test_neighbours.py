@@ -1,4 +1,5 @@
-"""Sliding-window neighbours (sphconv.windows) against brute force abs(x_i - x_j) < R."""
+"""Sliding-window neighbours (sphconv.neighbours.windows) against brute force
+abs(x_i - x_j) < R."""
 from __future__ import annotations
 
 import numpy as np
@@ -87,3 +88,14 @@ def test_property_equals_brute_force(gaps, start, radius):
     x = start + np.cumsum(gaps)
     x = np.unique(x)  # cumulative sums of tiny gaps can round to equal values
     _check_against_brute_force(x, radius)
+
+
+def test_package_exports_the_function():
+    # sphconv.neighbours is a package (windows.py now, cell lists later); the old import
+    # `from sphconv.neighbours import windows` must still give the function.
+    import importlib
+
+    from sphconv.neighbours import windows
+
+    assert windows is sphconv.windows and callable(windows)
+    assert importlib.import_module("sphconv.neighbours.windows").windows is windows

@@ -9,17 +9,15 @@ Left out, with the reason:
 """
 import pandas as pd
 from click.testing import CliRunner
+from study_runs import reduced_run
 
 from sphconv.cli import main
 
 EXCLUDED = ["c3-eta3-most-accurate", "c4-support-costs-time", "c4-w2-costs-more"]
 
 
-def test_reduced_paper_run_checks_its_claims_and_plots(tmp_path):
-    out = tmp_path / "paper-quick"
-    run = CliRunner().invoke(main, ["run", "configs/paper.toml", "--out", str(out), "-q",
-                                    "--max-levels", "6", "--budget", "0"], catch_exceptions=False)
-    assert run.exit_code == 0, run.output
+def test_reduced_paper_run_checks_its_claims_and_plots(tmp_path_factory):
+    out = reduced_run("paper", tmp_path_factory)
     args = ["check", str(out), "--report", str(out / "report.md")]
     for claim in EXCLUDED:
         args += ["--exclude", claim]

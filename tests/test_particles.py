@@ -97,7 +97,7 @@ def test_voronoi_volumes_sum_to_domain_length(layout, a, b, dx):
 
 
 def test_uniform_volumes_convention():
-    # NOTES.md / particles.py: V_j = dx; on nodes the sum is (N + 1) dx = b - a + dx (one
+    # docs/conventions.md / particles.py: V_j = dx; on nodes the sum is (N + 1) dx = b - a + dx (one
     # more particle than intervals); on cells it is N dx = b - a.  Sums of 41 equal
     # numbers: 41 eps relative.
     a, b, dx = 0.0, 2.0, 0.05
@@ -179,3 +179,58 @@ def test_graded_gaps_grow_geometrically(ratio):
 def test_bad_arguments_raise_value_error_naming_the_problem(args, kwargs, match):
     with pytest.raises(ValueError, match=match):
         sphconv.make_particles(*args, **kwargs)
+
+
+# ------------------------------------------------------------------ the registry
+
+
+PARAM_SETS = {"jittered": [{"base": "nodes"}, {"base": "cells", "jitter": 0.1}]}
+
+
+@pytest.mark.parametrize("layout", LAYOUTS)
+def test_registry_count_is_the_number_of_particles_built(layout):
+    entry = sphconv.particles.get_layout(layout)
+    for params in PARAM_SETS.get(layout, [{}]):
+        x, _ = sphconv.make_particles(layout, 0.0, 2.0, 0.05, seed=1, **params)
+        assert x.size == entry.count(40, entry.check_params(params))
+
+
+def test_layout_params_json_is_canonical():
+    lay = sphconv.particles.get_layout("jittered")
+    a = lay.params_json(jitter=0.25, base="nodes")
+    assert a == lay.params_json(base="nodes", jitter=0.25) == lay.params_json() == (
+        '{"base": "nodes", "jitter": 0.25}')
+    assert lay.params_json(jitter=0) == '{"base": "nodes", "jitter": 0.0}'  # numbers as float
+    assert sphconv.particles.get_layout("nodes").params_json() == "{}"
+    with pytest.raises(ValueError, match="takes no parameter 'ratio'"):
+        lay.params_json(ratio=1.1)
+    with pytest.raises(ValueError, match="jitter must be"):
+        lay.params_json(jitter=True)  # a bool is not a number (TOML has both)
+    assert sphconv.particles.describe_layout_params(a) == "base=nodes, jitter=0.25"
+
+
+def test_undeclared_parameter_is_refused_by_make_particles():
+    with pytest.raises(ValueError, match="layout 'nodes' takes no parameter 'jitter'"):
+        sphconv.make_particles("nodes", 0.0, 2.0, 0.1, jitter=0.1)
+
+
+def test_a_new_layout_is_one_registry_entry(monkeypatch):
+    """What the module docstring promises: one Layout entry, and make_particles, the
+    particle count and the layout_params column all know the new layout."""
+    from sphconv.particles import LAYOUTS as REGISTRY, Layout, LayoutParam
+    from sphconv.study import Case
+
+    def stretched(a, b, n, dx, rng, power):
+        return a + (b - a) * (np.arange(n + 1) / n) ** power
+
+    check = lambda v: float(v)  # noqa: E731 - a minimal check for the test
+    monkeypatch.setitem(REGISTRY, "stretched", Layout(
+        "stretched", stretched, "nodes mapped by t**power",
+        (LayoutParam("power", 1.5, check, "exponent of the map"),)))
+    x, vol = sphconv.make_particles("stretched", 0.0, 2.0, 0.1, power=2.0)
+    assert x[0] == 0.0 and x[-1] == 2.0 and np.all(np.diff(x) > 0)
+    assert vol.sum() == pytest.approx(2.0, rel=1e-14)  # voronoi, the default off a grid
+    case = Case("f", "power", "{}", "sph", "cubic_spline", 2.0, 1.0, "stretched",
+                REGISTRY["stretched"].params_json(power=2.0), 0, 0.0, 2.0, 0.1, "voronoi",
+                1e12, "nan")
+    assert case.layout_kwargs == {"power": 2.0} and case.n_particles == x.size

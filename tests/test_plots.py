@@ -13,6 +13,7 @@ import pytest
 
 from sphconv import plots
 from sphconv.errors import ConfigError, UserError
+from sphconv.figures import FAIL_COLOUR
 from sphconv.plots import FIGURES, METHOD_STYLES, method_style, plot_results, validate_figure
 
 DX = 0.1 * 0.5 ** np.arange(6)
@@ -140,7 +141,7 @@ def test_unknown_format_or_scene_is_a_user_error(run):
 def test_method_styles_are_fixed_distinct_and_never_red():
     colours = [c for c, _ in METHOD_STYLES.values()]
     assert len(set(colours)) == len(colours)
-    assert plots._FAIL_COLOUR not in colours  # red means failure, nothing else
+    assert FAIL_COLOUR not in colours  # red means failure, nothing else
     assert method_style("kgc") == METHOD_STYLES["kgc"]
     assert method_style("my_method") == method_style("my_method")  # stable fallback
 
@@ -198,3 +199,20 @@ def test_plot_results_never_overwrites_a_figure_with_another(run):
     (run / "manifest.json").write_text(json.dumps(manifest))
     paths = plot_results(run, formats=("png",), scenes=["extra"])
     assert [p.name for p in paths] == ["extra_rmse_dx.png", "extra_rmse_dx_2.png"]
+
+
+def test_legends_name_layout_parameters_from_the_layout_params_column(tmp_path):
+    # schema 2 tables hold the jitter inside layout_params; the legend still reads jitter=...
+    rows = []
+    for jitter in (0.1, 0.25):
+        for r in _rows("j", "kgc", 1.0, (1 + jitter) * DX ** 2):
+            del r["jitter"], r["ratio"]
+            r.update(layout="jittered", layout_params=json.dumps({"base": "nodes",
+                                                                  "jitter": jitter}))
+            rows.append(r)
+    pd.DataFrame(rows).to_parquet(tmp_path / "cases.parquet", index=False)
+    (tmp_path / "manifest.json").write_text(json.dumps(
+        {"study": "x", "schema_version": 2, "scenes": [{"name": "j", "expect": []}]}))
+    svg = plot_results(tmp_path, formats=("svg",))[0].read_text()
+    assert "kgc, jitter=0.1:" in svg and "kgc, jitter=0.25:" in svg
+    assert "layout_params" not in svg and "base=" not in svg  # base does not vary

@@ -1,9 +1,9 @@
 """Every method against the slow reference of tests/reference.py; mpmath references.
 
-The reference is written from the paper's equations and NOTES.md (brute-force
-neighbours, physical r = x_i - x_j, dense solves); here it is first checked against
-mathematics (exact reproduction and the moment conditions in 50-digit arithmetic), then
-used to check sphconv.
+The reference is written from the paper's equations and docs/conventions.md
+(brute-force neighbours, physical r = x_i - x_j, dense solves); here it is first checked
+against mathematics (exact reproduction and the moment conditions in 50-digit
+arithmetic), then used to check sphconv.
 """
 from __future__ import annotations
 
@@ -55,10 +55,10 @@ def test_reference_reproduces_exactly_in_exact_arithmetic(method, degree):
 
 @pytest.mark.parametrize("closed,p", [(ref.paper_w1_value, 1), (ref.paper_w2_value, 2)])
 def test_paper_closed_forms_are_the_order_p_reproducing_kernel(closed, p):
-    # NOTES.md: W1 (eqs 13-14) and W2 (eqs 16-18, errata applied) are the p = 1, 2
-    # reproducing kernels.  In 50 digits: sum_j V_j r_j^k W~_j = delta_k0 for k <= p, and
-    # the value of sum_j V_j f_j W~_j equals the moment-system one, at every particle,
-    # boundary included, to ~1e-45 (tolerance 1e-38 as above).
+    # docs/conventions.md: W1 (eqs 13-14) and W2 (eqs 16-18, errata applied) are the
+    # p = 1, 2 reproducing kernels.  In 50 digits: sum_j V_j r_j^k W~_j = delta_k0 for
+    # k <= p, and the value of sum_j V_j f_j W~_j equals the moment-system one, at every
+    # particle, boundary included, to ~1e-45 (tolerance 1e-38 as above).
     x, vol = sphconv.make_particles("graded", 0.0, 1.0, 1.0 / 12, ratio=1.1)
     h = 2.0 / 12
     nbs = ref.brute_neighbours(x, 2 * h)
@@ -78,7 +78,7 @@ def test_paper_closed_forms_are_the_order_p_reproducing_kernel(closed, p):
 
 
 def test_erratum_17c_printed_form_breaks_zeroth_order_only_at_the_boundary():
-    # NOTES.md: eq. 17c as printed uses beta (eq. 14a) instead of beta'.  Then
+    # docs/conventions.md: eq. 17c as printed uses beta (eq. 14a) instead of beta'.  Then
     # sum_j V_j W2_j != 1 at boundary particles, while in the interior of a uniform grid
     # M1 = M3 = 0 makes beta = beta' = 0 and hides the mistake.  Confirms why the
     # reference (and sphconv) use beta'.
@@ -115,7 +115,15 @@ CASES = [
     ("cells", 2.0, "gaussian", None, 5),
     ("jittered", 2.0, "cubic_spline", 3.0, 5),
     ("jittered", 1.5, "wendland_c2", 2.5, 6),
+    ("graded", 2.5, "wendland_c6", None, 5),
+    ("random", 2.0, "wendland_c6", 2.5, 8),
 ]
+# Every registered kernel is in at least one case (a kernel added to the registry
+# without a case here fails test_cases_cover_every_kernel).
+
+
+def test_cases_cover_every_kernel():
+    assert {case[2] for case in CASES} == set(sphconv.KERNELS)
 
 
 @pytest.fixture(scope="module")
@@ -161,9 +169,8 @@ def test_method_agrees_with_reference(reference_results, case, method):
     assert np.all(err[ok] <= bound[ok]), (np.flatnonzero(ok & (err > bound)),
                                           np.max((err / bound)[ok]))
     # Condition numbers: 1-norm of the moment matrix in r/h; 1/|A| for kgc; for cgck
-    # max(1/|A|, 1/M0), which is what methods.py computes (its module docstring names
-    # only 1/|A|; the two coincide except near round-off ties).  A computed condition
-    # number carries a relative error of about cond * eps; 100x that.
+    # max(1/|A|, 1/M0) (rule 7 of the method contract, sphconv/methods/registry.py).  A
+    # computed condition number carries a relative error of about cond * eps; 100x that.
     if method in ("sph", "sph_diff"):
         assert np.all(np.isnan(res.cond))
     else:

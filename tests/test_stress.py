@@ -5,24 +5,20 @@ import json
 import numpy as np
 import pandas as pd
 import pytest
-from click.testing import CliRunner
+from study_runs import reduced_run
 
-from sphconv.cli import main
 from sphconv.methods import METHODS
-from sphconv.stability import STATUS_ORDER, stability_matrix
+from sphconv.stability import stability_matrix
+from sphconv.statuses import STATUSES
 
 
 @pytest.fixture(scope="module")
 def stress(tmp_path_factory):
-    out = tmp_path_factory.mktemp("stress")
-    res = CliRunner().invoke(main, ["run", "configs/stress.toml", "--out", str(out), "-q",
-                                    "--max-levels", "3", "--budget", "0"], catch_exceptions=False)
-    assert res.exit_code == 0, res.output
-    return pd.read_parquet(out / "cases.parquet")
+    return pd.read_parquet(reduced_run("stress", tmp_path_factory) / "cases.parquet")
 
 
 def test_every_case_has_a_status_and_none_failed(stress):
-    assert set(stress.status) <= set(STATUS_ORDER)
+    assert set(stress.status) <= set(STATUSES)
     assert not (stress.status == "failed").any(), stress[stress.status == "failed"].message.tolist()
     # A NaN that no flag explains would be a bug in a method, not a property of the case.
     assert not (stress.status == "nonfinite").any()

@@ -11,6 +11,7 @@ import numpy as np
 import pandas as pd
 import pytest
 from click.testing import CliRunner
+from study_runs import slow_smoke_config
 
 import sphconv
 from sphconv.cli import main
@@ -41,7 +42,7 @@ def test_tables_exist_and_agree(smoke):
     for col in ("rmse", "rmse_interior", "time_s", "dx", "eta"):
         np.testing.assert_allclose(pq[col].to_numpy(), csv[col].to_numpy(), rtol=1e-15, equal_nan=True)
     assert (pq["method"] == csv["method"]).all()
-    required = ("scene function method kernel kappa eta layout jitter seed dx n_particles rmse "
+    required = ("scene function method kernel kappa eta layout layout_params seed dx n_particles rmse "
                 "rmse_interior max_error n_nonfinite n_singular cond_max time_s time_min_s repeats "
                 "compile_s threads status").split()
     assert not set(required) - set(pq.columns)
@@ -133,18 +134,9 @@ def test_a_failed_case_is_recorded_and_the_run_goes_on(tmp_path, monkeypatch):
     assert (df.status != "failed").sum() == len(df) - 2
 
 
-def _slow_config(tmp_path):
-    # Same smoke cases with a larger timing budget, so the run lasts long enough to kill.
-    text = Path(SMOKE).read_text().replace("budget_s = 0.01, min_repeats = 2, max_repeats = 5",
-                                           "budget_s = 0.15, min_repeats = 2, max_repeats = 100000")
-    cfg = tmp_path / "slow.toml"
-    cfg.write_text(text)
-    return cfg
-
-
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL])
 def test_killed_run_resumes_with_every_case_once(tmp_path, sig):
-    cfg = _slow_config(tmp_path)
+    cfg = slow_smoke_config(tmp_path, 0.15)  # each case ~0.15 s: the kill lands mid-study
     out = tmp_path / "k"
     cache = out / "cache" / "cases.jsonl"
     exe = [sys.executable, "-m", "sphconv.cli", "run", str(cfg), "--out", str(out), "-q"]
@@ -190,3 +182,91 @@ def test_corrupt_cache_line_is_reported_and_recomputed(tmp_path):
     res = _run("run", SMOKE, "--out", str(out))
     assert "2 corrupt cache entries" in res.output
     assert "2 computed" in res.output
+
+
+# ------------------------------------------------------------------ schema and versions
+
+
+def test_columns_are_the_schema_in_order(smoke):
+    from dataclasses import fields
+
+    from sphconv.schema import CASE_COLUMNS, COLUMNS
+    from sphconv.study import Case
+
+    assert tuple(f.name for f in fields(Case)) == CASE_COLUMNS
+    df = pd.read_parquet(smoke / "cases.parquet")
+    assert list(df.columns) == [c.name for c in COLUMNS]
+    for c in COLUMNS:  # the declared dtypes are the table's
+        kind = {"float": "f", "int": "i", "str": "O"}[c.dtype]
+        assert (df[c.name].dtype.kind == kind or (kind == "O" and df[c.name].dtype == "string")
+                or pd.api.types.is_string_dtype(df[c.name])), (c.name, df[c.name].dtype)
+
+
+def test_failed_row_and_result_row_come_from_one_declaration():
+    from sphconv.schema import RESULT_COLUMNS, failed_row, result_row
+
+    row = failed_row(41, 0.1, 2, "RuntimeError: x")
+    assert tuple(row) == RESULT_COLUMNS
+    assert row["status"] == "failed" and row["n_particles"] == 41 and row["threads"] == 2
+    assert np.isnan(row["rmse"]) and row["n_singular"] == 0 and row["fallback"] == ""
+    assert tuple(result_row(**row)) == RESULT_COLUMNS
+    with pytest.raises(ValueError, match="missing"):
+        result_row(**{k: v for k, v in row.items() if k != "rmse"})
+    with pytest.raises(ValueError, match="unknown"):
+        result_row(**row, rmse_typo=1.0)
+
+
+def test_code_version_hashes_every_source_file_in_every_subfolder(tmp_path):
+    from sphconv.study import code_version, source_hash
+
+    assert code_version() == source_hash(Path(sphconv.__file__).resolve().parent)
+    (tmp_path / "pkg").mkdir()
+    (tmp_path / "a.py").write_text("x = 1\n")
+    (tmp_path / "pkg" / "b.py").write_text("y = 2\n")
+    before = source_hash(tmp_path)
+    (tmp_path / "pkg" / "b.py").write_text("y = 3\n")      # a change in a subpackage
+    changed = source_hash(tmp_path)
+    (tmp_path / "pkg" / "b.py").rename(tmp_path / "b.py")  # a module moved
+    moved = source_hash(tmp_path)
+    (tmp_path / "notes.txt").write_text("not source")      # not a .py file
+    assert len({before, changed, moved}) == 3 and source_hash(tmp_path) == moved
+
+
+def test_a_run_into_a_schema_1_folder_rewrites_it(tmp_path):
+    out = tmp_path / "v1"
+    out.mkdir()
+    for name in ("manifest.json", "cases.parquet"):
+        (out / name).write_bytes((Path("results/paper") / name).read_bytes())
+    assert json.loads((out / "manifest.json").read_text())["format_version"] == 1
+    res = _run("run", SMOKE, "--out", str(out))
+    assert res.exit_code == 0, res.output
+    assert "schema version 1" in res.output and "computes every case again" in res.output
+    assert json.loads((out / "manifest.json").read_text())["schema_version"] == 2
+    df = pd.read_parquet(out / "cases.parquet")
+    assert "layout_params" in df.columns and "jitter" not in df.columns
+    assert set(df["scene"]) == {"quadratic", "cubic"}  # the smoke study's, nothing else
+
+
+def test_tables_of_a_newer_schema_are_refused(tmp_path):
+    from sphconv.errors import UserError
+    from sphconv.store import read_cases
+
+    out = tmp_path / "new"
+    out.mkdir()
+    (out / "manifest.json").write_text(json.dumps({"schema_version": 99}))
+    res = CliRunner().invoke(main, ["run", SMOKE, "--out", str(out)])
+    assert res.exit_code == 2 and "incompatible sphconv format (99" in res.output
+    pd.DataFrame({"scene": ["s"], "layout": ["nodes"]}).to_parquet(out / "cases.parquet")
+    with pytest.raises(UserError, match="schema version 99"):
+        read_cases(out)
+
+
+def test_particles_filter_takes_layout_parameters():
+    from sphconv.runner import _matches, parse_particles_filter
+
+    rows, _ = expand(load_study("configs/stress.toml"))
+    conds = parse_particles_filter("layout=jittered,jitter=0.25,method=rk2")
+    hit = {case for _, case in rows if _matches(case, conds)}
+    assert hit and all(c.layout_kwargs["jitter"] == 0.25 and c.method == "rk2" for c in hit)
+    with pytest.raises(Exception, match="did you mean 'jitter'"):
+        parse_particles_filter("jiter=0.25")

@@ -2,23 +2,24 @@
 
 Contract
 --------
-For strictly increasing ``x`` and a support radius ``R``, the neighbours of
-particle i are all j with ``abs(x[i] - x[j]) < R`` (the particle itself
-included).  On sorted positions they form the contiguous window
-``lo[i] <= j < hi[i]``; ``windows`` finds it with two pointers in O(N) time and
-O(N) memory, with no pair list.  The comparison is done in the same floating
-point arithmetic as the gradient kernels (``x[i] - x[j]``), so a particle at
-``abs(r) == R`` is excluded in both.
+For strictly increasing float64 ``x`` (shape ``(N,)``) and a support radius ``R > 0``,
+the neighbours of particle i are all j with ``abs(x[i] - x[j]) < R`` (the particle
+itself included).  On sorted positions they form the contiguous window
+``lo[i] <= j < hi[i]`` (two int64 arrays of shape ``(N,)``, ``lo[i] <= i < hi[i]``);
+``windows`` finds it with two pointers in O(N) time and O(N) memory, with no pair
+list.  The comparison is done in the same floating-point arithmetic as the gradient
+routines (``x[i] - x[j]``), so a particle at ``abs(r) == R`` is excluded in both.
 """
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+
+from .._jit import jit
 
 __all__ = ["windows"]
 
 
-@njit(cache=True)
+@jit
 def _windows(x, radius, lo, hi):
     n = x.size
     left = 0

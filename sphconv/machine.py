@@ -1,0 +1,163 @@
+"""Where a result was computed: versions, git commit, CPU, instruction sets, C library.
+
+Contract
+--------
+``machine_info()`` returns the flat dict that every manifest records (``Store`` spreads
+it into manifest.json) and ``sphconv info`` prints; the readers below are its parts,
+public so that benchmarks/ records the same things the same way.  Each is cheap: the
+only subprocesses are the two git calls of ``git_info``; /proc/cpuinfo is read once.
+Nothing here raises on a machine that lacks a source: the value is then ``None``.
+
+What decides whether two machines give the same numbers (see ``sphconv.fields``):
+
+* ``cpu_flags``: the CPU's vector and FMA instruction sets (``cpu_flags()``);
+* ``numpy_simd_baseline`` / ``numpy_simd_dispatch``: the SIMD targets NumPy was built
+  for and the ones it dispatches to on this CPU (``numpy_simd()``);
+* ``numpy_cpu_features``: every CPU feature NumPy detected at run time;
+* ``libc``: the C library and its version, whose sin, cos, exp, tanh the test
+  functions call (``libc()``);
+* ``numba_svml``: whether Numba vectorises math functions with Intel SVML.
+"""
+from __future__ import annotations
+
+import functools
+import os
+import platform
+import socket
+import subprocess
+import sys
+from pathlib import Path
+
+__all__ = ["machine_info", "git_info", "cpu_model", "cpu_flags", "numpy_simd", "libc",
+           "threading_layer", "SIMD_FLAG_PREFIXES"]
+
+#: /proc/cpuinfo flags kept by ``cpu_flags``: those naming a vector or fused-multiply-add
+#: instruction set (x86: sse*, ssse3, pni = SSE3, avx*, fma*, f16c, amx*; Arm: asimd*,
+#: sve*).  The other flags (power management, virtualisation, security) cannot change a
+#: floating-point result.
+SIMD_FLAG_PREFIXES = ("sse", "ssse", "pni", "avx", "fma", "f16c", "amx", "asimd", "sve")
+
+_REPO = Path(__file__).resolve().parent.parent
+
+
+def git_info(pathspec: str = ".") -> tuple[str | None, bool | None]:
+    """``(commit, dirty)`` of the repository holding sphconv.
+
+    ``commit`` is the full hash of HEAD; ``dirty`` is True when ``git status`` lists a
+    change under ``pathspec`` (relative to the repository root: "." for all of it,
+    "sphconv" for the package only).  Both None where git or the repository is absent.
+    """
+    try:
+        commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=_REPO / "sphconv",
+                                capture_output=True, text=True, timeout=10).stdout.strip() or None
+        dirty = bool(subprocess.run(["git", "status", "--porcelain", "--", pathspec], cwd=_REPO,
+                                    capture_output=True, text=True, timeout=10).stdout.strip())
+    except (OSError, subprocess.SubprocessError):
+        commit, dirty = None, None
+    return commit, dirty
+
+
+@functools.lru_cache(maxsize=1)
+def _cpuinfo() -> dict:
+    """The first processor's ``key: value`` lines of /proc/cpuinfo ({} where absent)."""
+    out: dict = {}
+    try:
+        text = Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return out
+    for line in text.splitlines():
+        if not line.strip():
+            if out:
+                break  # the end of the first processor's block
+            continue
+        key, _, value = line.partition(":")
+        out.setdefault(key.strip(), value.strip())
+    return out
+
+
+def cpu_model() -> str:
+    """The CPU's model name (/proc/cpuinfo), else what ``platform`` knows."""
+    return _cpuinfo().get("model name") or platform.processor() or platform.machine()
+
+
+def cpu_flags() -> str | None:
+    """The SIMD-relevant CPU flags (``SIMD_FLAG_PREFIXES``), sorted, space-separated;
+    None where /proc/cpuinfo has no flags line (not Linux)."""
+    info = _cpuinfo()
+    flags = info.get("flags") or info.get("Features")  # x86 / Arm spelling
+    if flags is None:
+        return None
+    return " ".join(sorted(f for f in flags.split() if f.startswith(SIMD_FLAG_PREFIXES)))
+
+
+def numpy_simd() -> dict:
+    """NumPy's SIMD set-up on this CPU: ``numpy_simd_baseline`` (targets it was compiled
+    for, always used), ``numpy_simd_dispatch`` (optional targets this CPU runs) and
+    ``numpy_cpu_features`` (every feature it detected), each space-separated."""
+    import numpy
+
+    simd = numpy.show_config(mode="dicts").get("SIMD Extensions", {})
+    try:  # private, but the only place numpy exposes the features it detected
+        from numpy._core._multiarray_umath import __cpu_features__ as features
+        detected = " ".join(k for k, on in features.items() if on)
+    except ImportError:
+        detected = None
+    return {"numpy_simd_baseline": " ".join(simd.get("baseline", [])) or None,
+            "numpy_simd_dispatch": " ".join(simd.get("found", [])) or None,
+            "numpy_cpu_features": detected}
+
+
+def libc() -> str | None:
+    """The C library and its version, e.g. "glibc 2.36" (None where unknown)."""
+    name, version = platform.libc_ver()
+    return f"{name} {version}".strip() or None
+
+
+def threading_layer() -> str | None:
+    """Numba's threading layer, or None before any parallel function has run."""
+    import numba
+
+    try:
+        return numba.threading_layer()
+    except ValueError:  # no parallel function has run yet
+        return None
+
+
+def machine_info() -> dict:
+    """Versions, git commit, machine, instruction sets and thread count (module docstring).
+
+    Keys: sphconv_version, git_commit, git_dirty, python, numpy, numba, llvmlite, pandas,
+    pyarrow, cpu, cores, threads, threading_layer, host, platform, cpu_flags,
+    numpy_simd_baseline, numpy_simd_dispatch, numpy_cpu_features, libc, numba_svml.
+    """
+    import llvmlite
+    import numba
+    import numpy
+    import pandas
+    import pyarrow
+    from numba.core import config as numba_config
+
+    from . import __version__
+
+    commit, dirty = git_info()
+    return {
+        "sphconv_version": __version__,
+        "git_commit": commit,
+        "git_dirty": dirty,
+        "python": sys.version.split()[0],
+        "numpy": numpy.__version__,
+        "numba": numba.__version__,
+        "llvmlite": llvmlite.__version__,
+        "pandas": pandas.__version__,
+        "pyarrow": pyarrow.__version__,
+        "cpu": cpu_model(),
+        "cores": os.cpu_count(),
+        "threads": numba.get_num_threads(),
+        "threading_layer": threading_layer(),
+        "host": socket.gethostname(),
+        "platform": platform.platform(),
+        "cpu_flags": cpu_flags(),
+        **numpy_simd(),
+        "libc": libc(),
+        "numba_svml": bool(getattr(numba_config, "USING_SVML", False)),
+    }

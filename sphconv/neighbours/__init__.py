@@ -1,0 +1,15 @@
+"""Neighbour structures: who interacts with whom within the support radius.
+
+``windows`` (module ``sphconv.neighbours.windows``): contiguous windows ``lo <= j < hi``
+on sorted 1D positions, what the 1D line engine of ``sphconv.methods`` reads.  A
+d-dimensional structure (cell lists) is to be added beside it as its own module.
+
+``from sphconv.neighbours import windows`` gives the function: it shadows the module
+of the same name as an attribute of this package, so reach the module itself (for
+example ``_windows``) with ``importlib.import_module("sphconv.neighbours.windows")``.
+"""
+from __future__ import annotations
+
+from .windows import windows
+
+__all__ = ["windows"]

@@ -1,0 +1,233 @@
+"""The columns of the cases table, declared once, and the upgrade of older tables.
+
+``cases.parquet`` (and ``cases.csv``) hold one row per (scene, case).  Every column is
+a :class:`Column` in :data:`COLUMNS`, in table order, with its dtype, its group and a
+one-line meaning; everything else derives from that list: the fields of
+``sphconv.study.Case`` (group "case"), the row of a computed case and of a failed one
+(:func:`result_row`, :func:`failed_row`), the column reference of the README.
+
+Groups
+------
+``key``         ``scene`` and ``case_id`` (a hash of the case and the code version)
+``case``        what fixes one computation: the fields of a ``Case``
+``derived``     follows from the case alone (particle count, h)
+``error``       norms of gradient - exact
+``diagnostic``  counts and measures of what the method met (flags, conditioning, pairs)
+``timing``      run time and how it was measured; differs between runs by nature
+``status``      the outcome (``sphconv.statuses``) and the message of a failure
+``provenance``  the code version and host that computed the row
+
+A row is identified by ``scene`` and the case columns (:data:`IDENTITY_COLUMNS`);
+two runs of the same code give the same error, diagnostic and status columns there.
+
+Versions
+--------
+:data:`SCHEMA_VERSION` is recorded in every manifest.  :func:`upgrade` brings a table
+of an older version to this one, step by step:
+
+1 -> 2  the layout parameters ``jitter``, ``ratio``, ``base``, ``gap`` (one column each,
+        filled for every layout) became one column ``layout_params``: the JSON of the
+        parameters the row's layout declares (``sphconv.particles``), e.g.
+        ``{"base": "nodes", "jitter": 0.25}``, ``{}`` for nodes.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+__all__ = ["Column", "COLUMNS", "SCHEMA_VERSION", "CASE_COLUMNS", "IDENTITY_COLUMNS",
+           "RESULT_COLUMNS", "ERROR_COLUMNS", "SERIES_KEYS", "columns_of", "result_row", "failed_row", "upgrade",
+           "infer_version", "column_reference"]
+
+#: Version of the table schema written by this code (see the module docstring).
+SCHEMA_VERSION = 2
+
+_TYPES = {"str": str, "float": float, "int": int}
+_MISSING = {"str": "", "float": math.nan, "int": 0}
+
+
+@dataclass(frozen=True)
+class Column:
+    """One column: ``dtype`` is "str", "float" or "int" (float64 and int64 in the
+    tables); ``missing`` is its value in the row of a case that failed."""
+
+    name: str
+    dtype: str
+    group: str
+    doc: str
+
+    @property
+    def type(self) -> type:
+        return _TYPES[self.dtype]
+
+    @property
+    def missing(self):
+        return _MISSING[self.dtype]
+
+
+def _cols(group, *specs):
+    return tuple(Column(name, dtype, group, doc) for name, dtype, doc in specs)
+
+
+# A table of data, one line per column: the duplicates report sees runs of lines of the
+# same shape here, which is deliberate (this is the one place the columns are written).
+COLUMNS: tuple[Column, ...] = (
+    *_cols("key",
+           ("scene", "str", "scene of the study file the row belongs to"),
+           ("case_id", "str", "hash of the case and the code version; a case shared by two "
+                              "scenes has one id")),
+    *_cols("case",
+           ("function", "str", "label of the test function, e.g. power(p=2)"),
+           ("function_name", "str", "registry name of the test function"),
+           ("function_params", "str", "its parameters as JSON with sorted keys"),
+           ("method", "str", "gradient method (sphconv list)"),
+           ("kernel", "str", "smoothing kernel"),
+           ("kappa", "float", "support radius in units of h"),
+           ("eta", "float", "h / dx"),
+           ("layout", "str", "particle layout"),
+           ("layout_params", "str", "the layout's parameters as JSON with sorted keys, {} "
+                                    "when it has none"),
+           ("seed", "int", "seed of a random layout (0 for the others)"),
+           ("a", "float", "left end of the domain"),
+           ("b", "float", "right end of the domain"),
+           ("dx", "float", "particle spacing (b - a) / N"),
+           ("volumes", "str", "volume rule: uniform (dx) or voronoi (half-gaps)"),
+           ("cond_limit", "float", "bound on the scaled condition number"),
+           ("singular", "str", "singular policy of the scene")),
+    *_cols("derived",
+           ("n_particles", "int", "number of particles"),
+           ("h", "float", "smoothing length eta dx")),
+    *_cols("error",
+           ("rmse", "float", "root mean square error over every particle (NaN if one is "
+                             "NaN)"),
+           ("rmse_finite", "float", "root mean square error over the finite particles"),
+           ("rmse_interior", "float", "root mean square error over the particles whose "
+                                      "support fits in [a, b]"),
+           ("max_error", "float", "largest absolute error"),
+           ("l1", "float", "mean absolute error")),
+    *_cols("diagnostic",
+           ("n_interior", "int", "particles whose support fits in [a, b]"),
+           ("n_nonfinite", "int", "particles with a non-finite gradient"),
+           ("n_singular", "int", "flagged particles (any flag)"),
+           ("n_few", "int", "particles flagged for too few neighbours"),
+           ("n_illcond", "int", "particles flagged singular or ill-conditioned"),
+           ("cond_max", "float", "largest scaled condition number (NaN: nothing inverted)"),
+           ("nbr_min", "int", "fewest neighbours of a particle, itself included"),
+           ("nbr_max", "int", "most neighbours of a particle"),
+           ("n_pairs", "int", "ordered pairs visited"),
+           ("roundoff_floor", "float", "estimated round-off level of the error")),
+    *_cols("timing",
+           ("time_s", "float", "median run time of one evaluation, seconds"),
+           ("time_min_s", "float", "fastest evaluation"),
+           ("time_max_s", "float", "slowest evaluation"),
+           ("time_iqr_s", "float", "interquartile range of the run times"),
+           ("repeats", "int", "timed evaluations"),
+           ("compile_s", "float", "first call minus the median: compiling or loading the "
+                                  "cache"),
+           ("threads", "int", "Numba threads")),
+    *_cols("diagnostic",
+           ("n_fixed", "int", "flagged particles given a value by the singular policy"),
+           ("fallback", "str", "what the policy used there")),
+    *_cols("status",
+           ("status", "str", "outcome of the case (sphconv.statuses.STATUS_LEGEND)"),
+           ("message", "str", "the exception of a failed case")),
+    *_cols("provenance",
+           ("code_version", "str", "hash of the sphconv sources that computed the row"),
+           ("host", "str", "machine that computed the row")),
+)
+
+
+def columns_of(*groups: str) -> tuple[str, ...]:
+    """Names of the columns of ``groups``, in table order."""
+    return tuple(c.name for c in COLUMNS if c.group in groups)
+
+
+#: The fields of a ``Case``.
+CASE_COLUMNS = columns_of("case")
+#: What identifies a row across runs (``case_id`` also hashes the code version).
+IDENTITY_COLUMNS = ("scene", *CASE_COLUMNS)
+#: What computing a case returns: the row without key, case and provenance columns.
+RESULT_COLUMNS = columns_of("derived", "error", "diagnostic", "timing", "status")
+#: The error columns a slope is fitted to.
+ERROR_COLUMNS = columns_of("error")
+#: What a series of the analysis holds fixed (sphconv.analysis): the scene and every
+#: case column but the resolution (dx), the seed and the function's name and parameters
+#: (its label ``function`` says both); in this order, which orders the points tables.
+SERIES_KEYS = ("scene", "function", "method", "kernel", "kappa", "eta", "layout",
+               "layout_params", "volumes", "a", "b", "cond_limit", "singular")
+_BY_NAME = {c.name: c for c in COLUMNS}
+
+
+def result_row(**values) -> dict:
+    """The result columns in table order; ValueError if one is missing or unknown."""
+    missing = [c for c in RESULT_COLUMNS if c not in values]
+    extra = [k for k in values if k not in _BY_NAME or k not in RESULT_COLUMNS]
+    if missing or extra:
+        raise ValueError(f"result row: missing {missing}, unknown {extra}")
+    return {c: values[c] for c in RESULT_COLUMNS}
+
+
+def failed_row(n_particles: int, h: float, threads: int, message: str) -> dict:
+    """The result columns of a case that raised: status "failed", the message, every
+    other column its ``missing`` value (NaN, 0 or "")."""
+    row = {c: _BY_NAME[c].missing for c in RESULT_COLUMNS}
+    row.update(n_particles=int(n_particles), h=float(h), threads=int(threads),
+               status="failed", message=message)
+    return row
+
+
+# ------------------------------------------------------------------ older versions
+
+
+def _v1_layout_params(df):
+    """1 -> 2: jitter, ratio, base, gap -> layout_params, by each layout's parameters."""
+    from .particles import get_layout
+
+    old = [c for c in ("jitter", "ratio", "base", "gap") if c in df.columns]
+    if "layout" not in df.columns or "layout_params" in df.columns:
+        return df.drop(columns=old)
+    texts = {}
+    keys = df[["layout", *old]].astype(object).itertuples(index=False, name=None)
+    values = []
+    for key in keys:
+        if key not in texts:
+            layout, given = key[0], dict(zip(old, key[1:]))
+            entry = get_layout(layout)
+            texts[key] = entry.params_json(**{p.name: given[p.name] for p in entry.params
+                                              if p.name in given})
+        values.append(texts[key])
+    at = df.columns.get_loc("layout") + 1
+    df = df.drop(columns=old)
+    df.insert(at, "layout_params", values)
+    return df
+
+
+_UPGRADES = {1: _v1_layout_params}
+
+
+def infer_version(columns) -> int:
+    """The schema version of a table without a manifest, from its columns."""
+    columns = set(columns)
+    if "layout_params" not in columns and columns & {"jitter", "ratio", "base", "gap"}:
+        return 1
+    return SCHEMA_VERSION
+
+
+def upgrade(df, version: int):
+    """``df`` (a cases table of schema ``version``) in the current schema.
+
+    ValueError for a version this code cannot read (newer, or older than 1).
+    """
+    if not isinstance(version, int) or isinstance(version, bool) or not 1 <= version <= SCHEMA_VERSION:
+        raise ValueError(f"schema version {version!r}; this sphconv reads versions 1 to "
+                         f"{SCHEMA_VERSION}")
+    for v in range(version, SCHEMA_VERSION):
+        df = _UPGRADES[v](df)
+    return df
+
+
+def column_reference() -> str:
+    """Markdown table of every column: name, dtype, group, meaning (for the README)."""
+    lines = ["| column | type | group | meaning |", "| --- | --- | --- | --- |"]
+    lines += [f"| `{c.name}` | {c.dtype} | {c.group} | {c.doc} |" for c in COLUMNS]
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,51 @@
+"""Study runs and configs shared by the test modules.
+
+One reduced run of each committed study per test session, shared by the modules that
+read it (test_paper_quick, test_stress, test_committed_results): the same command as
+`make test` would otherwise run three times.
+
+``reduced_run(name, tmp_path_factory)`` runs ``sphconv run`` on configs/<name>.toml with
+the coarsest dx levels of :data:`REDUCED` and the minimum repeats (``--budget 0``) into a
+session temporary folder the first time it is asked, and returns that folder.  A reader
+may add files beside the tables (figures, a report) but must not change the tables.
+
+``slow_smoke_config(tmp_path, budget_s)``: configs/smoke.toml with a larger timing
+budget, so that a run lasts long enough to be killed mid-study.
+"""
+from pathlib import Path
+
+from click.testing import CliRunner
+
+from sphconv.cli import main
+
+#: study -> dx levels kept: paper's 6 of 11 give the figures' slopes in seconds;
+#: stress's 3 cover every scene's breakdown at the coarse end.
+REDUCED = {"paper": 6, "stress": 3}
+_RUNS: dict[str, Path] = {}
+
+
+def reduced_run(name: str, tmp_path_factory) -> Path:
+    """The results folder of the reduced run of configs/<name>.toml (run once)."""
+    if name not in _RUNS:
+        out = tmp_path_factory.mktemp(f"{name}-reduced")
+        res = CliRunner().invoke(main, ["run", f"configs/{name}.toml", "--out", str(out), "-q",
+                                        "--max-levels", str(REDUCED[name]), "--budget", "0"],
+                                 catch_exceptions=False)
+        assert res.exit_code == 0, res.output
+        _RUNS[name] = out
+    return _RUNS[name]
+
+
+SMOKE = "configs/smoke.toml"
+
+
+def slow_smoke_config(tmp_path: Path, budget_s: float) -> Path:
+    """The smoke study with ``budget_s`` per case and up to 100000 repeats, written to
+    ``tmp_path/slow.toml``: the same cases, each timed for about ``budget_s`` seconds."""
+    text = Path(SMOKE).read_text()
+    timing = "budget_s = 0.01, min_repeats = 2, max_repeats = 5"
+    assert timing in text, "configs/smoke.toml changed its timing line"
+    cfg = tmp_path / "slow.toml"
+    cfg.write_text(text.replace(timing, f"budget_s = {budget_s}, min_repeats = 2, "
+                                        "max_repeats = 100000"))
+    return cfg
