@@ -3,9 +3,9 @@
 Contract
 --------
 ``FIELDS[name]`` is a ``Field`` with ``params`` (the allowed parameters and their
-defaults) and ``evaluate(x, **params) -> (f, dfdx)``, two float64 arrays.
-``make_field(name, **params)`` validates the parameters and returns a ``FieldSpec``
-whose ``label`` is stable (it names the case in tables and figures).
+defaults) and ``evaluate(x, **params) -> (f, dfdx)``, two float64 arrays of the shape of
+``x``.  ``make_field(name, **params)`` validates the parameters and returns a
+``FieldSpec`` whose ``label`` is stable (it names the case in tables and figures).
 
 * ``power``  scale * (x - c)^p + offset        p a whole number >= 0
 * ``poly``   sum_k coeffs[k] (x - c)^k
@@ -13,7 +13,45 @@ whose ``label`` is stable (it names the case in tables and figures).
 * ``exp``    scale * exp(k (x - c)) + offset
 * ``tanh``   scale * tanh((x - c) / width) + offset, a front of the given width
 
-To add a function, write its evaluator and add one ``Field`` line to ``FIELDS``.
+To add a function, write its evaluator and add one ``Field`` line to ``FIELDS``.  Use
+only the operations listed below, so that its values stay the same on every machine.
+
+The same values on every machine
+--------------------------------
+NumPy picks SIMD code for many float64 ufuncs at run time from the CPU's instruction
+sets (``np.power``, ``np.sin``, ``np.cos``, ``np.exp``, ``np.tanh`` among them; AVX-512
+CPUs get their own versions), and those are not the C library's functions: on an
+AVX-512 CPU ``np.power(x - 1, 3)`` differed from ``pow`` in 488 of the 20481 values of
+the paper's finest level, and ``np.exp`` / ``np.tanh`` from ``exp`` / ``tanh`` in 5% /
+27% of random arguments in [-5, 5].  The evaluators here therefore use only:
+
+* IEEE-754 float64 ``+ - * /``, one NumPy ufunc each (never fused into an FMA).  Each
+  is correctly rounded, so its result does not depend on the CPU, the SIMD width, the
+  compiler or the library: **machine-independent**.
+* Whole-number powers by repeated multiplication from the left (``_ipow``):
+  ``r^0 = 1``, ``r^1 = r``, ``r^p = (((r * r) * r) ...) * r`` with p - 1 products.
+  ``power`` evaluates ``r = x - c``, f as ``scale * r^p + offset`` and f' as
+  ``(scale * p) * r^(p-1)``, in that order; ``poly`` evaluates f and f' together by
+  Horner's scheme (``d = d * r + f; f = f * r + coeffs[k]`` from the top coefficient).
+  Multiplication and addition only: **machine-independent**.
+* ``sin``, ``cos``, ``exp``, ``tanh`` through the C library's scalar functions, one call
+  per element (``_libm``: a jitted loop over ``math.sin`` etc., which Numba compiles to
+  calls of libm with fastmath off; the same loop run by the interpreter if Numba uses
+  Intel SVML, which would vectorise it into SVML's own functions, see ``_SVML``).  The
+  arguments (``k x + phase``, ``k (x - c)``, ``(x - c) / width``) and everything after
+  the call are IEEE arithmetic as above.  These values are **the same for the same C
+  library on CPUs with the same FMA support**, not beyond: libm's functions are not
+  correctly rounded everywhere (glibc 2.36's tanh is not in 5% of arguments in
+  [-10, 10]), another libm or version may round differently, and glibc chooses at load time
+  between builds of sin, cos, exp and expm1 (behind tanh) for CPUs with and without
+  FMA + AVX2 -- with that choice forced to the non-FMA build, glibc 2.36 gave different
+  sin, cos, exp and tanh in 170 to 296 of 400000 arguments.  The manifest records the
+  C library (``libc``), the CPU's flags (``cpu_flags``, ``fma`` and ``avx2`` among them)
+  and ``numba_svml``, see ``sphconv.machine``.
+
+So ``power`` and ``poly`` -- every function of the paper study -- give the same bits on
+every IEEE-754 machine; ``sin``, ``exp`` and ``tanh`` give the same bits for a given C
+library on x86-64 CPUs with FMA and AVX2 (most made since 2015, every AVX-512 CPU).  tests/test_fields.py pins values of each.
 """
 from __future__ import annotations
 
@@ -22,23 +60,75 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba.core import config as _numba_config
 
+from ._jit import jit
 from .util import did_you_mean
 
 __all__ = ["Field", "FieldSpec", "FIELDS", "make_field"]
 
+#: True when Numba vectorises loops of math functions with Intel SVML (its ``_ha``
+#: variants with fastmath off), which are not libm; ``_libm`` then runs its loop in
+#: the interpreter, which calls libm once per element.
+_SVML = bool(getattr(_numba_config, "USING_SVML", False))
+
+_SIN, _COS, _EXP, _TANH = 0, 1, 2, 3
+
+
+def _ipow(r, p: int):
+    """``r**p`` for a whole number ``p >= 0``: ``1``, ``r``, or ``(((r * r) * r) ...) * r``
+    (p - 1 products from the left, each correctly rounded), never ``np.power``."""
+    if p == 0:
+        return np.ones_like(r)
+    out = r
+    for _ in range(p - 1):
+        out = out * r
+    return out
+
+
+@jit
+def _libm_one(kind, v):
+    """sin, cos, exp or tanh (``kind`` 0, 1, 2, 3) of one float64: one C-library call."""
+    if kind == 0:
+        return math.sin(v)
+    if kind == 1:
+        return math.cos(v)
+    if kind == 2:
+        return math.exp(v)
+    if kind == 3:
+        return math.tanh(v)
+    raise ValueError("unknown function index (0 sin, 1 cos, 2 exp, 3 tanh)")
+
+
+@jit
+def _libm_loop(kind, a, out):
+    """``out[i] = g(a[i])`` for the function ``kind`` of ``_libm_one``, element by element."""
+    for i in range(a.size):
+        out[i] = _libm_one(kind, a[i])
+
+
+def _libm(kind: int, a):
+    """Apply sin, cos, exp or tanh (``_SIN`` ... ``_TANH``) element by element through
+    the C library; returns a new float64 array of the shape of ``a``."""
+    a = np.asarray(a, dtype=np.float64)
+    flat = np.ascontiguousarray(a).reshape(-1)
+    out = np.empty_like(flat)
+    loop = getattr(_libm_loop, "py_func", _libm_loop) if _SVML else _libm_loop
+    loop(kind, flat, out)
+    return out.reshape(a.shape)
+
 
 def _power(x, p, c, scale, offset):
     r = x - c
-    f = scale * r ** p + offset
-    d = scale * p * r ** (p - 1) if p > 0 else np.zeros_like(x)
+    f = scale * _ipow(r, p) + offset
+    d = (scale * p) * _ipow(r, p - 1) if p > 0 else np.zeros_like(r)
     return f, d
 
 
 def _poly(x, coeffs, c):
     r = x - c
-    f = np.zeros_like(x)
-    d = np.zeros_like(x)
+    f = np.zeros_like(r)
+    d = np.zeros_like(r)
     for k in range(len(coeffs) - 1, -1, -1):  # Horner for f and f'
         d = d * r + f
         f = f * r + coeffs[k]
@@ -46,17 +136,22 @@ def _poly(x, coeffs, c):
 
 
 def _sin(x, k, phase, scale, offset):
-    return scale * np.sin(k * x + phase) + offset, scale * k * np.cos(k * x + phase)
+    a = k * x + phase
+    return scale * _libm(_SIN, a) + offset, (scale * k) * _libm(_COS, a)
 
 
 def _exp(x, k, c, scale, offset):
-    e = np.exp(k * (x - c))
-    return scale * e + offset, scale * k * e
+    e = _libm(_EXP, k * (x - c))
+    return scale * e + offset, (scale * k) * e
 
 
 def _tanh(x, c, width, scale, offset):
-    t = np.tanh((x - c) / width)
-    return scale * t + offset, scale * (1.0 - t * t) / width
+    u = (x - c) / width
+    t = _libm(_TANH, u)
+    # d tanh/du = sech^2 u = 4 e / (1 + e)^2 with e = exp(-2 |u|): no overflow, and
+    # accurate to a few ulp in the tails, where 1 - t^2 loses every digit as t -> +-1.
+    e = _libm(_EXP, -2.0 * np.abs(u))
+    return scale * t + offset, scale * (4.0 * e / ((1.0 + e) * (1.0 + e))) / width
 
 
 @dataclass(frozen=True)
@@ -65,7 +160,6 @@ class Field:
     evaluate: object
     params: dict
     formula: str
-    degree: int | None = None  # polynomial degree, or None when not a polynomial
 
 
 @dataclass(frozen=True)
@@ -89,14 +183,6 @@ class FieldSpec:
     @property
     def params_json(self) -> str:
         return json.dumps(self.params, sort_keys=True)
-
-    @property
-    def degree(self):
-        if self.name == "power":
-            return int(self.params["p"])
-        if self.name == "poly":
-            return len(self.params["coeffs"]) - 1
-        return None
 
     def __call__(self, x):
         return FIELDS[self.name].evaluate(np.asarray(x, dtype=np.float64), **self.params)
