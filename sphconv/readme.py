@@ -18,6 +18,18 @@ BLOCKS = {
     "offset-digits": "results/stress/offset_digits.md",
     "bench-targets": "results/bench/targets.md",
 }
+#: Blocks generated from the code itself rather than from a results file.
+CODE_BLOCKS = {
+    "columns": ("sphconv.schema", "column_reference"),
+}
+
+
+def code_block(name: str) -> str:
+    """The text of the code-generated block ``name`` (a key of :data:`CODE_BLOCKS`)."""
+    import importlib
+
+    module, func = CODE_BLOCKS[name]
+    return getattr(importlib.import_module(module), func)().rstrip("\n") + "\n"
 
 
 def _pattern(name):
@@ -66,6 +78,10 @@ def splice(text: str, root: Path) -> str:
         path = root / rel
         if path.exists() and _pattern(name).search(text):
             body = path.read_text().rstrip("\n") + "\n"
+            text = _pattern(name).sub(lambda m: m.group(1) + body + m.group(3), text)
+    for name in CODE_BLOCKS:
+        if _pattern(name).search(text):
+            body = code_block(name)
             text = _pattern(name).sub(lambda m: m.group(1) + body + m.group(3), text)
     return text
 

@@ -236,7 +236,7 @@ def test_a_run_into_a_schema_1_folder_rewrites_it(tmp_path):
     out = tmp_path / "v1"
     out.mkdir()
     for name in ("manifest.json", "cases.parquet"):
-        (out / name).write_bytes((Path("results/paper") / name).read_bytes())
+        (out / name).write_bytes((Path("tests/data/results_v1") / name).read_bytes())
     assert json.loads((out / "manifest.json").read_text())["format_version"] == 1
     res = _run("run", SMOKE, "--out", str(out))
     assert res.exit_code == 0, res.output
