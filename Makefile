@@ -5,8 +5,10 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-stamp
 # The core reference tests, also run as plain Python (NUMBA_DISABLE_JIT=1) so the
-# pure-Python path of every jitted routine is checked too.
-NOJIT_TESTS ?= tests/test_reference.py tests/test_kernels.py tests/test_neighbours.py
+# pure-Python path of every jitted routine is checked too (RuntimeWarnings of the
+# expected NaN paths are silenced: jitted code, with NumPy's error model, emits none).
+NOJIT_TESTS ?= tests/test_reference.py tests/test_kernels.py tests/test_neighbours.py \
+               tests/test_linalg.py tests/test_basis.py tests/test_methods.py
 
 .PHONY: install test test-fast test-nojit paper stress bench clean
 
@@ -27,7 +29,7 @@ test-fast: $(STAMP)
 	$(BIN)/python -m pytest -q -m "not slow"
 
 test-nojit: $(STAMP)
-	NUMBA_DISABLE_JIT=1 $(BIN)/python -m pytest -q -p no:cacheprovider $(NOJIT_TESTS)
+	NUMBA_DISABLE_JIT=1 $(BIN)/python -m pytest -q -p no:cacheprovider -W ignore::RuntimeWarning $(NOJIT_TESTS)
 
 paper: $(STAMP)
 	$(BIN)/sphconv run configs/paper.toml --threads 1

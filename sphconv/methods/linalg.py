@@ -27,18 +27,23 @@ tests/test_linalg.py compares against bit for bit.
 
 Scratch: ``t1``, ``t2`` are rows (at least ``cnt`` doubles each) the functions
 overwrite.
+
+Calling from jitted code: pass integer arguments as variables or ``int64(...)``, not as
+bare constants.  Numba compiles one specialisation of a callee per distinct integer
+literal, so ``solve(..., 0, ...)`` and ``solve(..., -1, ...)`` would compile it twice
+(and its callees with it); ``line_rkp._rkp_finish`` shows the pattern.
 """
 from __future__ import annotations
 
 import numpy as np
-from numba import uint64
+from numba import int64, uint64
 
 from .._jit import jit
 
 __all__ = ["dense_index", "norm1", "cholesky", "forward", "backward", "solve", "inverse"]
 
 
-@jit
+@jit(inline=True)
 def dense_index(n):
     """The ``index`` of a dense n x n matrix: entry (r, c) in row r n + c."""
     idx = np.empty(n * n, dtype=np.uint64)
@@ -157,5 +162,5 @@ def solve(L, n, cnt, ld, B, bbase, unit, X, xbase, xstride, t1):
 @jit
 def inverse(L, n, cnt, ld, V, t1):
     """``V = (L L^T)^-1`` (dense), column by column: ``solve`` with e_col."""
-    for col in range(n):
-        solve(L, n, cnt, ld, V, 0, col, V, col, n, t1)
+    for col in range(int64(n)):
+        solve(L, n, cnt, ld, V, int64(0), col, V, col, int64(n), t1)

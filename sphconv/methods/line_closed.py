@@ -19,6 +19,11 @@ depending on x, the full chain rule (docs/conventions.md).
 A matrix whose determinant is not positive is flagged singular (cond = inf).  The
 general moment-system solver (``line_rkp``, rk1_solve and rk2_solve) computes the same
 gradients along another round-off path; tests/test_methods.py holds the two together.
+
+Why the accumulators are unrolled, one line per sum: the products are formed as
+written (``a s`` then ``(a s) s``), which a generic loop over powers (``line_rkp``
+forms ``a (s s)``) would round differently; the committed results depend on these
+exact operations, so the two closed forms keep their own, alike-looking code.
 """
 from __future__ import annotations
 

@@ -16,6 +16,11 @@ rules.  Notation of ``sphconv.methods.line``: ``s = (x_i - x_j) / h``,
 amplification the correction applies) and ``max(1 / |A|, 1 / M_0)`` for cgck, whose
 Shepard denominator ``M_0 = sum a`` is a second division.  A zero ``A`` (or a
 non-positive ``M_0``) is flagged singular.
+
+Why the routines look alike: each is a module-level jitted function with the shared
+signature, a chunk function and an accumulator, because Numba caches only functions
+defined at module level (a factory or closure making them could not be cached); what
+they share is in ``line`` (``_run_chunks``, ``_accumulate``, ``_flag``).
 """
 from __future__ import annotations
 

@@ -26,7 +26,7 @@ Accumulator rows of a chunk (stride ``_ROW``): M_k at k, D_k at nm + k, F_k at
 from __future__ import annotations
 
 import numpy as np
-from numba import uint64
+from numba import int64, uint64
 
 from .._jit import jit
 from ..statuses import FLAG_OK
@@ -78,7 +78,7 @@ def _flush(acc, poff, cnt, order):
             pw[t] *= ts[t]
 
 
-@jit
+@jit(inline=True)
 def _hankel_index(nb, base):
     """``index`` (linalg) of the Hankel matrix ``M_rc = M_{r+c}``, M_k in row base + k."""
     idx = np.empty(nb * nb, dtype=np.uint64)
@@ -88,7 +88,7 @@ def _hankel_index(nb, base):
     return idx
 
 
-@jit
+@jit(inline=True)
 def _hgrad(acc, nm, nb, cnt, cv, dv, hg, t1):
     """``hg = c.(G + k F_{k-1}) - c.(T d)``, ``T_rc = (r+c) M_{r+c-1} + D_{r+c}``, for
     c = M^-1 e0 in ``cv`` and d = M^-1 F in ``dv`` (rows r)."""
@@ -149,8 +149,9 @@ def _rkp_finish(acc, nm, nb, c0, c1, lo, hi, h, cond_limit, grad, cond, flag):
     cholesky(acc, mindex, nb, cnt, _ROW, L, ok, t1, t2)
     inverse(L, nb, cnt, _ROW, V, t1)
     norm1(V, dense_index(nb), nb, cnt, _ROW, ninv, t1)
-    solve(L, nb, cnt, _ROW, acc, 0, 0, cv, 0, 1, t1)         # c = M^-1 e0
-    solve(L, nb, cnt, _ROW, acc, 2 * nm, -1, dv, 0, 1, t1)   # d = M^-1 F
+    zero, one = int64(0), int64(1)  # not literals: one compiled solve for every call
+    solve(L, nb, cnt, _ROW, acc, zero, zero, cv, zero, one, t1)           # c = M^-1 e0
+    solve(L, nb, cnt, _ROW, acc, int64(2 * nm), -one, dv, zero, one, t1)  # d = M^-1 F
     _hgrad(acc, nm, nb, cnt, cv, dv, hg, t1)
     for q in range(cnt):
         i = uint64(c0) + q
