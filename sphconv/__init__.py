@@ -1,10 +1,18 @@
-"""sphconv: convergence benchmarks of corrected SPH kernels and kernel gradients."""
-from .api import DEFAULT_COND_LIMIT, GradientResult, gradient, prepare
+"""sphconv: convergence benchmarks of corrected SPH kernels and kernel gradients.
+
+The public API: ``gradient`` (one call: validate, prepare, evaluate), ``prepare`` and
+``run_prepared`` (prepare particles and neighbours once as a ``Prepared``, then evaluate
+any method or field on them), ``GradientResult``, ``make_particles``, and the registries
+``KERNELS``, ``METHODS``, ``LAYOUTS`` with their lookups.  Conventions and formulas:
+docs/conventions.md.
+"""
+from .api import DEFAULT_COND_LIMIT, GradientResult, Prepared, gradient, prepare, run_prepared
 from .kernels import KERNELS, get_kernel
 from .methods import METHODS, get_method
 from .neighbours import windows
 from .particles import LAYOUTS, make_particles
 
 __version__ = "0.1.0"
-__all__ = ["gradient", "prepare", "GradientResult", "DEFAULT_COND_LIMIT", "KERNELS",
-           "get_kernel", "METHODS", "get_method", "windows", "LAYOUTS", "make_particles"]
+__all__ = ["gradient", "prepare", "run_prepared", "Prepared", "GradientResult",
+           "DEFAULT_COND_LIMIT", "KERNELS", "get_kernel", "METHODS", "get_method", "windows",
+           "LAYOUTS", "make_particles"]

@@ -337,12 +337,6 @@ KERNELS: dict[str, Kernel] = {
 
 def get_kernel(name: str) -> Kernel:
     """Look a kernel up by name; ValueError names the allowed ones."""
-    try:
-        return KERNELS[name]
-    except (KeyError, TypeError):
-        from .util import did_you_mean
+    from .util import lookup
 
-        raise ValueError(
-            f"unknown kernel {name!r}{did_you_mean(name, KERNELS)}; "
-            f"allowed: {', '.join(KERNELS)}"
-        ) from None
+    return lookup(KERNELS, name, "kernel")

@@ -73,3 +73,12 @@ def fmt_value(v, digits: int = 6) -> str:
     if isinstance(v, (float, np.floating)):
         return f"{float(v):.{digits}g}"
     return str(v)
+
+
+def lookup(registry: dict, name, what: str):
+    """``registry[name]``, or ValueError with :func:`unknown_name`'s message (the closest
+    name suggested, the allowed ones listed): the one lookup of every registry."""
+    try:
+        return registry[name]
+    except (KeyError, TypeError):
+        raise ValueError(unknown_name(what, name, registry)) from None

@@ -123,12 +123,6 @@ METHODS: dict[str, Method] = {
 
 def get_method(name: str) -> Method:
     """Look a method up by name; ValueError names the allowed ones."""
-    try:
-        return METHODS[name]
-    except (KeyError, TypeError):
-        from ..util import did_you_mean
+    from ..util import lookup
 
-        raise ValueError(
-            f"unknown method {name!r}{did_you_mean(name, METHODS)}; "
-            f"allowed: {', '.join(METHODS)}"
-        ) from None
+    return lookup(METHODS, name, "method")
