@@ -52,4 +52,4 @@ clean:
 	rm -rf $(VENV) results/smoke results/paper-quick results/bench/quick .pytest_cache .hypothesis
 	find sphconv benchmarks tests -name '*.nbi' -delete -o -name '*.nbc' -delete
 	find sphconv benchmarks tests -name __pycache__ -type d -empty -delete
-	$(if $(NUMBA_CACHE_DIR),rm -rf "$(NUMBA_CACHE_DIR)")
+	$(if $(NUMBA_CACHE_DIR),find "$(NUMBA_CACHE_DIR)" -name "*.nbi" -delete -o -name "*.nbc" -delete)

@@ -68,6 +68,7 @@ def machine_info() -> dict:
         "cpu_flags": machine.cpu_flags(),
         **machine.numpy_simd(),
         "libc": machine.libc(),
+        "numba_svml": machine.numba_svml(),
     }
 
 

@@ -3,7 +3,7 @@
 It is written the way one would write the method in NumPy without Numba: no Python
 loop over particles, one loop over the window offset k (``j = lo + k``), every step
 a whole-array operation over all particles.  It performs the same floating-point
-operations in the same order as ``sphconv.methods.rk2_routine`` (per pair s, w and dw
+operations in the same order as ``sphconv.methods.line_closed.rk2_routine`` (per pair s, w and dw
 as the routine computes them, terms summed in ascending j, masked slots adding an exact
 zero), so its results are bit-identical to sphconv's, which is what
 ``tests/test_bench_smoke.py`` checks.  Only the cubic spline is implemented (the
@@ -94,13 +94,13 @@ def _sums(x, vol, f, h, lo, hi, qscale, norm):
 def _finish(acc, lo, hi, h, cond_limit):
     """Condition number, flag and gradient of every particle from its sums.
 
-    A deliberate twin of the finish of ``sphconv.methods.rk2_routine`` (the duplicates
-    report pairs them): the same formulas, written again as whole-array NumPy so that this
+    A deliberate twin of the finish of ``sphconv.methods.line_closed.rk2_routine``: the
+    same formulas, written again as whole-array NumPy so that this
     module stays an independent reference that shares no code with what it checks.
     """
     m0, m1, m2, m3, m4, d0, d1, d2, d3, d4, f0, f1, f2, g0, g1, g2 = acc
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        # 1-norm condition number of the 3x3 Hankel moment matrix (methods._cond1_sym3)
+        # 1-norm condition number of the 3x3 Hankel moment matrix (methods.line_closed._cond1_sym3)
         c00 = m2 * m4 - m3 * m3
         c01 = -(m1 * m4 - m3 * m2)
         c02 = m1 * m3 - m2 * m2

@@ -1,15 +1,16 @@
 """Observed order of accuracy, work-precision fronts and cheapest-method tables.
 
 Everything here reads the tidy ``cases`` table that ``sphconv run`` writes (one row
-per scene and case) and returns new tables; nothing is drawn.  plots.py and
-claims.py consume the tables written by :func:`write_slopes`.
+per scene and case) and returns new tables; nothing is drawn.  sphconv.plots and
+sphconv.claims consume the tables written by :func:`write_slopes`.
 
 Series and points
 -----------------
 A *series* is the set of rows that agree on every key in :data:`SERIES_KEYS`
 (scene, function, method, kernel, kappa, eta, layout, layout_params, volumes, a,
-b, cond_limit, and the singular policy ``singular``; keys a table lacks are skipped): everything but the resolution (dx, n_particles, h), the seed, timings
-and errors.  Within a series the rows of one dx (one per seed) form a *point*:
+b, cond_limit, and the singular policy ``singular``; keys a table lacks are
+skipped): everything but the resolution (dx, n_particles, h), the seed, timings and
+errors.  Within a series the rows of one dx (one per seed) form a *point*:
 its ``value`` is the geometric mean of the error column over the seeds, with the
 spread kept as ``value_min``/``value_max``; its ``time_s`` is the median of the
 seeds' medians; its ``status`` is the worst of the seeds' statuses in the order of
@@ -84,7 +85,7 @@ import pandas as pd
 
 from .particles import describe_layout_params
 from .schema import ERROR_COLUMNS, SERIES_KEYS  # declared with the columns, pandas-free
-from .statuses import BROKEN_STATUSES, STATUSES, status_rank
+from .statuses import BROKEN_STATUSES, ROUNDOFF_FACTOR, STATUSES, status_rank
 from .stats import CONFIDENCE, fit_loglog, t_quantile
 from .store import atomic_write, read_cases, write_table
 from .util import fmt_value
@@ -97,9 +98,6 @@ __all__ = [
     "write_analysis",
 ]
 
-#: A point whose error is within this factor of its round-off floor is in the round-off
-#: regime; 10 matches the engine's status "roundoff" (rmse_finite <= 10 roundoff_floor).
-ROUNDOFF_FACTOR = 10.0
 #: Fewest points the pre-asymptotic trimming leaves (three give a slope with an interval).
 MIN_FIT_POINTS = 3
 #: A coarse local slope further than this from the median of the finer ones is pre-asymptotic.
@@ -400,16 +398,18 @@ def _fmt_time(t: float) -> str:
     return f"{t * 1e9:.3g} ns"
 
 
-def cheapest_table(cases: pd.DataFrame, targets=(1e-2, 1e-4, 1e-6, 1e-8),
-                   column: str = "rmse") -> str:
+def cheapest_table(cases: pd.DataFrame | None, targets=(1e-2, 1e-4, 1e-6, 1e-8),
+                   column: str = "rmse", points: pd.DataFrame | None = None) -> str:
     """Markdown: for each scene (and function) and error target, the fastest point reaching it.
 
     A point reaches a target when its seed-aggregated ``column`` is at most the target;
     among those the smallest ``time_s`` wins (ties: the smaller error).  Singular,
     non-finite and failed points never count.  A target nobody reaches says so, with
-    the smallest error the scene did reach.
+    the smallest error the scene did reach.  ``points`` (the long points table of
+    :func:`analyse`, already computed) saves analysing ``cases`` again.
     """
-    pts = work_precision(cases, column)
+    pts = (work_precision(cases, column) if points is None
+           else points[points["column"] == column].reset_index(drop=True))
     if pts.empty:
         return f"_No cases with a {column} column._\n"
     keys = [k for k in series_keys(pts) if k not in ("scene", "method", "eta", "function")]
@@ -453,17 +453,20 @@ def write_slopes(results_dir, columns=None, cases: pd.DataFrame | None = None) -
     included).  ``cases`` defaults to the folder's cases table.  Returns the paths
     written.
     """
-    root = Path(results_dir)
-    points, slope_rows = analyse(read_cases(root) if cases is None else cases, columns)
+    return _write_points_and_slopes(Path(results_dir), *analyse(
+        read_cases(results_dir) if cases is None else cases, columns))
+
+
+def _write_points_and_slopes(root: Path, points, slope_rows) -> list[Path]:
     return write_table(slope_rows, root, "slopes") + write_table(points, root, "points")
 
 
 def write_analysis(results_dir, targets=(1e-2, 1e-4, 1e-6, 1e-8)) -> list[Path]:
     """:func:`write_slopes` plus cheapest.md (the :func:`cheapest_table` of rmse)."""
     root = Path(results_dir)
-    cases = read_cases(root)
-    paths = write_slopes(root, cases=cases)
+    points, slope_rows = analyse(read_cases(root))  # once, for the tables and cheapest.md
+    paths = _write_points_and_slopes(root, points, slope_rows)
     md = root / "cheapest.md"
-    text = cheapest_table(cases, targets)
+    text = cheapest_table(None, targets, points=points)
     atomic_write(md, lambda p: p.write_text(text))
     return paths + [md]

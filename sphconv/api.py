@@ -105,15 +105,18 @@ class Windows:
         """The windows of sorted positions ``x`` (shape (n,)) for support ``radius``."""
         return cls(*windows(x, radius))
 
-    @property
+    @functools.cached_property
     def n_neighbours(self) -> np.ndarray:
-        """Neighbours of each particle, itself included: a new int64 array, shape (n,)."""
-        return self.hi - self.lo
+        """Neighbours of each particle, itself included: int64, shape (n,), computed once
+        and shared (read-only) by every result on these windows."""
+        n = self.hi - self.lo
+        n.flags.writeable = False
+        return n
 
     @property
     def n_pairs(self) -> int:
         """Ordered pairs (i, j) an evaluation visits, ``(i, i)`` included."""
-        return int(np.sum(self.hi - self.lo))
+        return int(self.n_neighbours.sum())
 
 
 @dataclass(frozen=True)
@@ -137,7 +140,7 @@ class Prepared:
     kappa : float
         Support of the kernel in units of ``h`` (the kernel's natural one unless given).
     radius : float
-        Support radius ``kappa * h``.
+        Support radius ``kappa * h`` (a property).
     qscale, norm : float
         The kernel scaled to support ``kappa * h`` (``Kernel.scaled``).
     neighbours : Windows
@@ -149,10 +152,14 @@ class Prepared:
     h: float
     kernel: Kernel
     kappa: float
-    radius: float
     qscale: float
     norm: float
     neighbours: Windows
+
+    @property
+    def radius(self) -> float:
+        """Support radius ``kappa * h``."""
+        return self.kappa * self.h
 
     @property
     def n(self) -> int:
@@ -256,13 +263,12 @@ def prepare(x, volume, h, kernel="cubic_spline", kappa=None) -> Prepared:
     _check_positions(x, volume)
     _positive_number("h", h)
     kern = get_kernel(kernel)
-    if kappa is not None and not (math.isfinite(kappa) and kappa > 0):
-        raise ValueError(f"kappa must be a positive finite number; got {kappa!r}")
+    if kappa is not None:
+        _positive_number("kappa", kappa)
     qscale, norm = kern.scaled(kappa)
     support = kern.kappa if kappa is None else float(kappa)
     radius = support * float(h)
-    return Prepared(x, volume, float(h), kern, support, radius, qscale, norm,
-                    Windows.build(x, radius))
+    return Prepared(x, volume, float(h), kern, support, qscale, norm, Windows.build(x, radius))
 
 
 def evaluate_into(prepared: Prepared, method: Method, f: np.ndarray, cond_limit: float,

@@ -11,6 +11,7 @@ from pathlib import Path
 import click
 
 from .errors import UserError
+from .store import atomic_write
 
 EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 1, 2, 130
 
@@ -207,11 +208,13 @@ def list_cmd():
     from .methods import METHODS
     from .particles import LAYOUTS
 
-    click.echo("methods (name, paper equation, exact polynomial degree, fewest neighbours, form):")
+    click.echo("methods (name, paper equation, exact polynomial degree, fewest neighbours, form, "
+               "dimensions and engine):")
     for m in METHODS.values():
         deg = "none" if m.degree < 0 else str(m.degree)
+        dims = ",".join(str(d) for d in m.dims)
         click.echo(f"  {m.name:<10} {m.equation:<34} degree {deg:<4} min nbrs {m.min_neighbours:<2} "
-                   f"{m.form:<6} {m.description}")
+                   f"{m.form:<6} d={dims} {m.engine:<5} {m.description}")
     click.echo("\nkernels (name, natural kappa, 1D normalisation):")
     for k in KERNELS.values():
         click.echo(f"  {k.name:<15} kappa {k.kappa:<4g} sigma {k.sigma:<10.6g} {k.note}")
@@ -282,7 +285,8 @@ def check(results_dir, exclude, report):
         df = df[~df["id"].isin(exclude)].reset_index(drop=True)
     click.echo(format_check(df))
     if report:
-        Path(report).write_text(markdown_report(df))
+        text = markdown_report(df)
+        atomic_write(Path(report), lambda p: p.write_text(text))
     if (df["verdict"] == "fail").any():
         sys.exit(EXIT_FAILED)
 
@@ -302,11 +306,11 @@ def matrix(results_dir):
     root = Path(results_dir) if results_dir else _default_results()
     cases = read_cases(root)
     text = stability_matrix(cases)
-    (root / "stability.md").write_text(text)
+    atomic_write(root / "stability.md", lambda p: p.write_text(text))
     click.echo(text)
     offsets = offset_table(cases)
     if offsets:
-        (root / "offset_digits.md").write_text(offsets)
+        atomic_write(root / "offset_digits.md", lambda p: p.write_text(offsets))
         click.echo(offsets)
 
 

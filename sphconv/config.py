@@ -30,7 +30,9 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
+from .claims import validate_expectation
 from .errors import ConfigError
+from .figures import validate_figures
 from .fields import FIELDS, FieldSpec, make_field
 from .kernels import KERNELS
 from .methods import METHODS
@@ -260,10 +262,6 @@ def _kernels(v, key):
 
 def _figures_and_claims(key, k, raw, merged):
     """The scene's figure entries and expectations, normalised."""
-    # late: both import sphconv.analysis (for the column names), and with it pandas
-    from .claims import validate_expectation
-    from .figures import validate_figures
-
     figures = merged["figures"]
     expect = raw.get("expect", [])
     if not isinstance(expect, list):
@@ -381,8 +379,9 @@ def _run_table(raw):
                             "exclusive_timing", "retries"))
     out = {}
     if "executor" in raw:
-        out["executor"] = choice(raw["executor"], "run.executor",
-                                 ("inprocess", "processes", "dask"), "executor")
+        from .executors.base import EXECUTORS  # light: no dask, no worker code
+
+        out["executor"] = choice(raw["executor"], "run.executor", EXECUTORS, "executor")
     if "scheduler" in raw:
         out["scheduler"] = string(raw["scheduler"], "run.scheduler")
     for k in ("jobs", "threads_per_worker"):

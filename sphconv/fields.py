@@ -60,17 +60,17 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from numba.core import config as _numba_config
 
 from ._jit import jit
-from .util import did_you_mean
+from .machine import numba_svml
+from .util import did_you_mean, lookup
 
 __all__ = ["Field", "FieldSpec", "FIELDS", "make_field"]
 
 #: True when Numba vectorises loops of math functions with Intel SVML (its ``_ha``
 #: variants with fastmath off), which are not libm; ``_libm`` then runs its loop in
 #: the interpreter, which calls libm once per element.
-_SVML = bool(getattr(_numba_config, "USING_SVML", False))
+_SVML = numba_svml()
 
 _SIN, _COS, _EXP, _TANH = 0, 1, 2, 3
 
@@ -217,10 +217,7 @@ def make_field(name: str, **params) -> FieldSpec:
 
     ValueError messages name the parameter, the value given and what is allowed.
     """
-    if name not in FIELDS:
-        raise ValueError(f"unknown function {name!r}{did_you_mean(name, FIELDS)}; "
-                         f"allowed: {', '.join(FIELDS)}")
-    spec = FIELDS[name]
+    spec = lookup(FIELDS, name, "function")
     out = dict(spec.params)
     for key, value in params.items():
         if key not in spec.params:

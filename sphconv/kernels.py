@@ -16,8 +16,8 @@ Jitted code reaches a shape through the kernel's index ``kid`` in the registry (
 cannot cache code that takes jitted functions as arguments across processes).  One
 jitted helper, ``_with_shapes``, maps an index to the two functions, with one branch
 per kernel; an index with no branch raises ValueError (in jitted code too), never a
-silent default.  ``shape_w(kid, q)`` and ``shape_dw(kid, q)`` go through it per value,
-``pair_table`` (what the gradient routines call) once per block of particles.
+silent default.  ``pair_table`` (what the gradient routines call) goes through it once
+per block of particles.
 
 Overriding kappa (the paper's kappa is a parameter) stretches the shape so its
 support becomes ``kappa_new * h`` while it still integrates to one::
@@ -45,6 +45,7 @@ from dataclasses import dataclass
 from numba import uint64
 
 from ._jit import jit
+from .util import lookup
 
 __all__ = ["Kernel", "KERNELS", "get_kernel", "pair_table"]
 
@@ -205,28 +206,6 @@ def _with_shapes(kid, use, args):
 
 
 @jit(inline=True)
-def _use_w(w, dw, args):
-    return w(args[0])
-
-
-@jit(inline=True)
-def _use_dw(w, dw, args):
-    return dw(args[0])
-
-
-@jit
-def shape_w(kid, q):
-    """w(q) of the kernel with registry index ``kid`` (the order of ``KERNELS``)."""
-    return _with_shapes(kid, _use_w, (q,))
-
-
-@jit
-def shape_dw(kid, q):
-    """dw/dq of the kernel with registry index ``kid``."""
-    return _with_shapes(kid, _use_dw, (q,))
-
-
-@jit(inline=True)
 def _fill_rows(x, h, qscale, c0, c1, kmax, S, Wt, Dt, w, dw, with_w):
     """Rows k = 0..kmax of the pair table for the bases b in [c0, c1) (see pair_table)."""
     n = uint64(x.size)
@@ -291,7 +270,7 @@ class Kernel:
     kappa: float
     sigma: float
     note: str
-    kid: int = -1  # index into shape_w / shape_dw, set by the registry
+    kid: int = -1  # registry index (the branch of _with_shapes), set by the registry
 
     def scaled(self, kappa: float | None = None) -> tuple[float, float]:
         """Return ``(qscale, norm)`` for support ``kappa * h`` (default: natural)."""
@@ -337,6 +316,4 @@ KERNELS: dict[str, Kernel] = {
 
 def get_kernel(name: str) -> Kernel:
     """Look a kernel up by name; ValueError names the allowed ones."""
-    from .util import lookup
-
     return lookup(KERNELS, name, "kernel")

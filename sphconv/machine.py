@@ -29,7 +29,7 @@ import sys
 from pathlib import Path
 
 __all__ = ["machine_info", "git_info", "cpu_model", "cpu_flags", "numpy_simd", "libc",
-           "threading_layer", "SIMD_FLAG_PREFIXES"]
+           "threading_layer", "numba_svml", "SIMD_FLAG_PREFIXES"]
 
 #: /proc/cpuinfo flags kept by ``cpu_flags``: those naming a vector or fused-multiply-add
 #: instruction set (x86: sse*, ssse3, pni = SSE3, avx*, fma*, f16c, amx*; Arm: asimd*,
@@ -135,7 +135,6 @@ def machine_info() -> dict:
     import numpy
     import pandas
     import pyarrow
-    from numba.core import config as numba_config
 
     from . import __version__
 
@@ -159,5 +158,12 @@ def machine_info() -> dict:
         "cpu_flags": cpu_flags(),
         **numpy_simd(),
         "libc": libc(),
-        "numba_svml": bool(getattr(numba_config, "USING_SVML", False)),
+        "numba_svml": numba_svml(),
     }
+
+
+def numba_svml() -> bool:
+    """Whether Numba vectorises math functions with Intel SVML (not the C library)."""
+    from numba.core import config as numba_config
+
+    return bool(getattr(numba_config, "USING_SVML", False))

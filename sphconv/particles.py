@@ -39,7 +39,7 @@ from typing import Callable
 
 import numpy as np
 
-from .util import did_you_mean
+from .util import did_you_mean, lookup
 
 __all__ = ["LAYOUTS", "Layout", "LayoutParam", "get_layout", "make_particles",
            "voronoi_volumes", "n_intervals", "layout_param_defaults", "describe_layout_params"]
@@ -218,11 +218,7 @@ LAYOUTS: dict[str, Layout] = {lay.name: lay for lay in (
 
 def get_layout(name: str) -> Layout:
     """The registry entry of ``name``; ValueError naming the layouts otherwise."""
-    try:
-        return LAYOUTS[name]
-    except (KeyError, TypeError):
-        raise ValueError(f"unknown layout {name!r}{did_you_mean(name, LAYOUTS)}; "
-                         f"allowed: {', '.join(LAYOUTS)}") from None
+    return lookup(LAYOUTS, name, "layout")
 
 
 def layout_param_defaults() -> dict:

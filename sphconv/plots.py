@@ -28,7 +28,6 @@ red is kept for failures.
 """
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 
@@ -46,7 +45,9 @@ from .errors import UserError  # noqa: E402
 from .figures import (FAIL_COLOUR, FIGURE_KINDS, FORMATS, METHOD_STYLES,  # noqa: E402
                       figure_path, method_style, validate_figure, validate_figures)
 from .series import expand_layout_params, reader_keys  # noqa: E402
+from .schema import SCHEMA_VERSION  # noqa: E402
 from .statuses import BROKEN_STATUSES  # noqa: E402
+from .store import manifest_version, read_manifest  # noqa: E402
 from .util import did_you_mean, fmt_value, unknown_name  # noqa: E402
 
 __all__ = ["FIGURES", "METHOD_STYLES", "FORMATS", "method_style", "validate_figure",
@@ -371,6 +372,11 @@ def _read_table(root: Path, stem: str) -> pd.DataFrame:
 
 
 def _tables_stale(root: Path) -> bool:
+    """Whether points/slopes must be rewritten: missing, older than the cases table, or
+    written for an older schema (their columns would be the old ones)."""
+    if (root / "manifest.json").exists() and \
+            manifest_version(read_manifest(root)) != SCHEMA_VERSION:
+        return True
     cases = root / "cases.parquet" if (root / "cases.parquet").exists() else root / "cases.csv"
     for stem in ("points", "slopes"):
         p = root / f"{stem}.parquet"
@@ -391,9 +397,7 @@ def _unique(specs: list[dict]) -> list[dict]:
 def _scenes(root: Path, points: pd.DataFrame, wanted) -> list[dict]:
     """The manifest's scenes, plus any scene of the tables it lacks, restricted to
     ``wanted`` (names; an unknown one is a UserError)."""
-    manifest = {}
-    if (root / "manifest.json").exists():
-        manifest = json.loads((root / "manifest.json").read_text())
+    manifest = read_manifest(root) if (root / "manifest.json").exists() else {}
     scenes = list(manifest.get("scenes") or [])
     known = {s.get("name") for s in scenes}
     if "scene" in points.columns:

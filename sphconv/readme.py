@@ -74,15 +74,13 @@ def splice(text: str, root: Path) -> str:
         text (with one final newline); blocks whose file is missing are left as
         they are.
     """
-    for name, rel in BLOCKS.items():
-        path = root / rel
-        if path.exists() and _pattern(name).search(text):
-            body = path.read_text().rstrip("\n") + "\n"
-            text = _pattern(name).sub(lambda m: m.group(1) + body + m.group(3), text)
-    for name in CODE_BLOCKS:
-        if _pattern(name).search(text):
-            body = code_block(name)
-            text = _pattern(name).sub(lambda m: m.group(1) + body + m.group(3), text)
+    bodies = {name: (lambda p=root / rel: p.read_text().rstrip("\n") + "\n")
+              for name, rel in BLOCKS.items() if (root / rel).exists()}
+    bodies.update({name: (lambda n=name: code_block(n)) for name in CODE_BLOCKS})
+    for name, body in bodies.items():
+        pattern = _pattern(name)
+        if pattern.search(text):
+            text = pattern.sub(lambda m, b=body(): m.group(1) + b + m.group(3), text)
     return text
 
 

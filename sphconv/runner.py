@@ -24,6 +24,7 @@ import socket
 from dataclasses import asdict, dataclass, field
 
 from .errors import UserError
+from .util import unknown_name
 from .particles import layout_param_defaults
 from .study import Case, code_version, compute_group, expand, group_cases
 
@@ -97,9 +98,7 @@ def parse_particles_filter(text: str | None):
             raise UserError(f"--particles: expected key=value pairs or 'all'; got {part!r}")
         k, v = (s.strip() for s in part.split("=", 1))
         if k not in names:
-            from .util import did_you_mean
-            raise UserError(f"--particles: unknown key {k!r}{did_you_mean(k, names)}; "
-                            f"allowed: {', '.join(sorted(names))}")
+            raise UserError(f"--particles: {unknown_name('key', k, sorted(names))}")
         conds.append((k, v))
     return conds
 

@@ -69,8 +69,8 @@ def _cols(group, *specs):
     return tuple(Column(name, dtype, group, doc) for name, dtype, doc in specs)
 
 
-# A table of data, one line per column: the duplicates report sees runs of lines of the
-# same shape here, which is deliberate (this is the one place the columns are written).
+# A table of data, one line per column: its lines look alike on purpose (this is the one
+# place the columns are written).
 COLUMNS: tuple[Column, ...] = (
     *_cols("key",
            ("scene", "str", "scene of the study file the row belongs to"),
@@ -161,7 +161,7 @@ _BY_NAME = {c.name: c for c in COLUMNS}
 def result_row(**values) -> dict:
     """The result columns in table order; ValueError if one is missing or unknown."""
     missing = [c for c in RESULT_COLUMNS if c not in values]
-    extra = [k for k in values if k not in _BY_NAME or k not in RESULT_COLUMNS]
+    extra = [k for k in values if k not in RESULT_COLUMNS]
     if missing or extra:
         raise ValueError(f"result row: missing {missing}, unknown {extra}")
     return {c: values[c] for c in RESULT_COLUMNS}
@@ -179,11 +179,15 @@ def failed_row(n_particles: int, h: float, threads: int, message: str) -> dict:
 # ------------------------------------------------------------------ older versions
 
 
+#: Schema 1 kept each layout parameter in a column of its own.
+V1_LAYOUT_COLUMNS = ("jitter", "ratio", "base", "gap")
+
+
 def _v1_layout_params(df):
     """1 -> 2: jitter, ratio, base, gap -> layout_params, by each layout's parameters."""
     from .particles import get_layout
 
-    old = [c for c in ("jitter", "ratio", "base", "gap") if c in df.columns]
+    old = [c for c in V1_LAYOUT_COLUMNS if c in df.columns]
     if "layout" not in df.columns or "layout_params" in df.columns:
         return df.drop(columns=old)
     texts = {}
@@ -203,12 +207,14 @@ def _v1_layout_params(df):
 
 
 _UPGRADES = {1: _v1_layout_params}
+#: Schema versions this code reads (older ones are upgraded by :func:`upgrade`).
+READABLE_VERSIONS = tuple(range(1, SCHEMA_VERSION + 1))
 
 
 def infer_version(columns) -> int:
     """The schema version of a table without a manifest, from its columns."""
     columns = set(columns)
-    if "layout_params" not in columns and columns & {"jitter", "ratio", "base", "gap"}:
+    if "layout_params" not in columns and columns & set(V1_LAYOUT_COLUMNS):
         return 1
     return SCHEMA_VERSION
 
@@ -218,7 +224,7 @@ def upgrade(df, version: int):
 
     ValueError for a version this code cannot read (newer, or older than 1).
     """
-    if not isinstance(version, int) or isinstance(version, bool) or not 1 <= version <= SCHEMA_VERSION:
+    if not isinstance(version, int) or isinstance(version, bool) or version not in READABLE_VERSIONS:
         raise ValueError(f"schema version {version!r}; this sphconv reads versions 1 to "
                          f"{SCHEMA_VERSION}")
     for v in range(version, SCHEMA_VERSION):

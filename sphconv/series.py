@@ -1,6 +1,6 @@
 """The series keys as the readers of the tables (claims and figures) name them.
 
-A series is what :data:`sphconv.analysis.SERIES_KEYS` holds fixed.  Readers show and
+A series is what :data:`sphconv.schema.SERIES_KEYS` holds fixed.  Readers show and
 select series by those keys, with one exception: the parameters of a layout, which
 the tables hold in one JSON column ``layout_params`` (schema version 2; one column
 each, jitter, ratio, base and gap, before).  :data:`LAYOUT_PARAM_KEYS` is the one

@@ -22,13 +22,13 @@ a point with one seed above the floor is ``ok``, and a stability-matrix cell is
 
 Claim statuses (what a study records about one of the paper's claims)
 --------------------------------------------------------------------
-``CLAIM_STATUSES``: reproduced, partial, not_reproduced.
+``CLAIM_STATUSES``: reproduced, not_reproduced, partial.
 """
 from __future__ import annotations
 
 __all__ = [
     "FLAG_OK", "FLAG_FEW", "FLAG_SINGULAR", "FLAG_ILLCOND", "FLAG_NAMES",
-    "STATUSES", "STATUS_LEGEND", "BROKEN_STATUSES", "FINITE_STATUSES", "status_rank",
+    "STATUSES", "STATUS_LEGEND", "BROKEN_STATUSES", "ROUNDOFF_FACTOR", "status_rank",
     "worst_status", "CLAIM_STATUSES",
 ]
 
@@ -47,10 +47,12 @@ STATUS_LEGEND = {
     "nonfinite": "a non-finite gradient that no flag explains (a bug if it ever appears)",
     "failed": "the case raised an exception (message recorded); the run went on",
 }
+#: A case (and a fitted point) is ``roundoff`` when its error is at most this many times
+#: its estimated round-off floor: the floor is an order-of-magnitude estimate, and 10
+#: covers its constant while staying far below any truncation error that is resolved.
+ROUNDOFF_FACTOR = 10.0
 #: Statuses whose error is not a finite number at every particle: never fitted.
 BROKEN_STATUSES = ("singular", "nonfinite", "failed")
-#: Statuses whose gradient is finite at every particle.
-FINITE_STATUSES = ("roundoff", "ok", "fallback")
 
 CLAIM_STATUSES = ("reproduced", "not_reproduced", "partial")
 

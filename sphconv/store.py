@@ -35,13 +35,11 @@ from pathlib import Path
 
 from .errors import UserError
 from .machine import machine_info
-from .schema import SCHEMA_VERSION, infer_version, upgrade
+from .schema import READABLE_VERSIONS, SCHEMA_VERSION, infer_version, upgrade
 
 __all__ = ["Store", "SCHEMA_VERSION", "read_cases", "read_manifest", "machine_info",
            "atomic_write", "write_table", "manifest_version"]
 
-#: Schema versions this code reads (older ones are upgraded by sphconv.schema.upgrade).
-_READABLE = tuple(range(1, SCHEMA_VERSION + 1))
 
 
 def atomic_write(path: Path, write):
@@ -104,12 +102,12 @@ class Store:
                 fmt = manifest_version(json.loads(manifest.read_text()))
             except (OSError, ValueError, AttributeError):
                 fmt = "unreadable"
-            if fmt in _READABLE and fmt != SCHEMA_VERSION:
+            if fmt in READABLE_VERSIONS and fmt != SCHEMA_VERSION:
                 self.older_version = fmt  # run_study says that it rewrites the tables
             elif fmt != SCHEMA_VERSION:
                 raise UserError(
                     f"{self.root} holds results of an incompatible sphconv format ({fmt!r}, this "
-                    f"version writes {SCHEMA_VERSION} and reads {_READABLE[0]} to "
+                    f"version writes {SCHEMA_VERSION} and reads {READABLE_VERSIONS[0]} to "
                     f"{SCHEMA_VERSION}); use another --out or delete that folder")
 
     def acquire(self):
@@ -238,8 +236,10 @@ def manifest_version(manifest: dict):
     return manifest.get("schema_version", manifest.get("format_version"))
 
 
-def read_cases(results_dir):
+def read_cases(results_dir, manifest: dict | None = None):
     """The cases table of a results folder, in the current schema.
+
+    ``manifest`` is the folder's manifest when the caller has already read it.
 
     Reads cases.parquet (cases.csv if there is no parquet file), fills a missing
     ``message`` with "" and a missing ``status`` with "ok", and upgrades a table of an
@@ -260,8 +260,9 @@ def read_cases(results_dir):
     except Exception as e:  # pyarrow and pandas raise several types for a damaged file
         raise UserError(f"{path} is unreadable ({e}); run `sphconv run CONFIG` again to "
                         "rewrite it from the cache") from None
-    version = (manifest_version(read_manifest(root)) if (root / "manifest.json").exists()
-               else None)
+    if manifest is None and (root / "manifest.json").exists():
+        manifest = read_manifest(root)
+    version = manifest_version(manifest) if manifest is not None else None
     if version is None:  # no manifest, or one that records no version (written by hand)
         version = infer_version(df.columns)
     try:

@@ -16,10 +16,10 @@ computed once and appears under both scene names with the same ``case_id``.
 """
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import math
-import sys
 import time
 from dataclasses import asdict, make_dataclass
 from pathlib import Path
@@ -33,18 +33,21 @@ from .kernels import get_kernel
 from .particles import get_layout, make_particles, n_intervals
 from .policy import apply_policy
 from .schema import COLUMNS, failed_row, result_row
+from .statuses import FLAG_FEW, FLAG_SINGULAR, ROUNDOFF_FACTOR
 
-__all__ = ["Case", "expand", "evaluate_case", "compute_group", "group_cases", "code_version"]
+__all__ = ["Case", "expand", "evaluate_case", "compute_group", "group_cases", "by_windows",
+           "failed_case_row", "code_version"]
 
 _EPS = np.finfo(np.float64).eps
 
 
+@functools.cache
 def code_version() -> str:
     """Hash of every source file of the package (:func:`source_hash` of sphconv/): a
     change to any module, or a module split or renamed, gives a new version, so the
     cache never serves a case computed by other code.  No list of modules to keep up:
     a change to plots or the CLI also gives a new version (it recomputes; it is never
-    wrong)."""
+    wrong).  Computed once per process: the code a process runs is the code it loaded."""
     return source_hash(Path(__file__).resolve().parent)
 
 
@@ -116,11 +119,15 @@ def _scene_cases(scene: Scene):
                         kappa = kern.kappa if scene.kappa is None else scene.kappa
                         for layout_params in scene.layout_params:
                             for seed in scene.seeds:
-                                yield Case(fspec.label, fspec.name, fspec.params_json, method,
-                                           kname, float(kappa), float(eta), scene.layout,
-                                           layout_params, int(seed), scene.domain[0],
-                                           scene.domain[1], float(dx), vol,
-                                           float(scene.cond_limit), scene.singular)
+                                yield Case(
+                                    function=fspec.label, function_name=fspec.name,
+                                    function_params=fspec.params_json, method=method,
+                                    kernel=kname, kappa=float(kappa), eta=float(eta),
+                                    layout=scene.layout, layout_params=layout_params,
+                                    seed=int(seed), a=scene.domain[0], b=scene.domain[1],
+                                    dx=float(dx), volumes=vol,
+                                    cond_limit=float(scene.cond_limit),
+                                    singular=scene.singular)
 
 
 def expand(study: Study):
@@ -153,8 +160,6 @@ def _rms(e):
 
 def evaluate_case(case: Case, prepared, f, exact, timing: Timing, threads: int):
     """Run and time one case on prepared particles; return ``(row, result)``."""
-    import numba
-
     x = prepared.x
     kern = prepared.kernel
     call, res = bind(case.method, prepared, f, case.cond_limit)
@@ -174,7 +179,7 @@ def evaluate_case(case: Case, prepared, f, exact, timing: Timing, threads: int):
         raise RuntimeError("repeated evaluations gave different results")
     err = grad - exact
     finite = np.isfinite(grad)
-    radius = case.kappa * case.h
+    radius = prepared.radius
     interior = (x - case.a >= radius) & (case.b - x >= radius)
     cond = res.cond[~np.isnan(res.cond)]
     cond_max = float(np.max(cond)) if cond.size else math.nan
@@ -182,8 +187,8 @@ def evaluate_case(case: Case, prepared, f, exact, timing: Timing, threads: int):
     # sum|b_j| ~ 2 norm w(0) for any kernel, amplified by its condition number.
     fin = cond[np.isfinite(cond)]
     amp = float(np.sqrt(np.mean(fin * fin))) if fin.size else 1.0
-    _, norm = kern.scaled(case.kappa)
-    floor = _EPS * float(np.max(np.abs(f))) * 2.0 * norm * float(kern.w(0.0)) / case.h * max(1.0, amp)
+    floor = (_EPS * float(np.max(np.abs(f))) * 2.0 * prepared.norm * float(kern.w(0.0)) / case.h
+             * max(1.0, amp))
     n_sing = res.n_singular
     n_nonfinite = int(np.count_nonzero(~finite))
     rmse_finite = _rms(err[finite])
@@ -193,7 +198,7 @@ def evaluate_case(case: Case, prepared, f, exact, timing: Timing, threads: int):
         status = "fallback"
     elif n_nonfinite:
         status = "nonfinite"
-    elif rmse_finite <= 10.0 * floor:
+    elif rmse_finite <= ROUNDOFF_FACTOR * floor:
         status = "roundoff"
     else:
         status = "ok"
@@ -204,21 +209,29 @@ def evaluate_case(case: Case, prepared, f, exact, timing: Timing, threads: int):
         max_error=float(np.max(np.abs(err))), l1=float(np.mean(np.abs(err))),
         n_interior=int(np.count_nonzero(interior)),
         n_nonfinite=n_nonfinite, n_singular=n_sing,
-        n_few=int(np.count_nonzero(res.flag == 1)),
-        n_illcond=int(np.count_nonzero(res.flag >= 2)),
+        n_few=int(np.count_nonzero(res.flag == FLAG_FEW)),
+        n_illcond=int(np.count_nonzero(res.flag >= FLAG_SINGULAR)),
         cond_max=cond_max, nbr_min=int(res.n_neighbours.min()), nbr_max=int(res.n_neighbours.max()),
-        n_pairs=int(res.n_neighbours.sum()), roundoff_floor=floor,
+        n_pairs=prepared.neighbours.n_pairs, roundoff_floor=floor,
         time_s=float(np.median(times)), time_min_s=float(times.min()), time_max_s=float(times.max()),
         time_iqr_s=float(q3 - q1), repeats=int(times.size),
         compile_s=max(0.0, first - float(np.median(times))), threads=int(threads),
         n_fixed=int(fixed["n"]), fallback=fixed["used"],
         status=status, message="",
     )
-    del numba
     return row, res
 
 
-def _failed_row(case: Case, exc: BaseException, threads: int):
+def by_windows(cases) -> list[list]:
+    """``cases`` (sharing particles) grouped by the neighbour windows they share, in
+    order of first appearance."""
+    groups: dict = {}
+    for c in cases:
+        groups.setdefault(c.windows_key, []).append(c)
+    return list(groups.values())
+
+
+def failed_case_row(case: Case, exc: BaseException, threads: int):
     """The row of a case that raised ``exc`` (``sphconv.schema.failed_row``)."""
     return failed_row(case.n_particles, case.h, threads, f"{type(exc).__name__}: {exc}")
 
@@ -248,13 +261,10 @@ def compute_group(cases, timings, threads, want_particles=()):
                                 volumes=first.volumes, **first.layout_kwargs)
     except Exception as exc:  # a failed set-up fails its cases, the run goes on
         for c in cases:
-            yield c, _failed_row(c, exc, threads), None
+            yield c, failed_case_row(c, exc, threads), None
         return
-    by_window: dict = {}
-    for c in cases:
-        by_window.setdefault(c.windows_key, []).append(c)
     fields: dict = {}
-    for group in by_window.values():
+    for group in by_windows(cases):
         c0 = group[0]
         try:
             prep, prep_exc = prepare(x, vol, c0.h, c0.kernel, c0.kappa), None
@@ -275,9 +285,6 @@ def compute_group(cases, timings, threads, want_particles=()):
             except (KeyboardInterrupt, MemoryError):
                 raise
             except Exception as exc:
-                row = _failed_row(c, exc, threads)
+                row = failed_case_row(c, exc, threads)
             yield c, row, payload
 
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit("use the sphconv command")

@@ -192,7 +192,7 @@ def test_one_prepared_serves_every_method_field_and_cond_limit(case):
         sphconv.api.run_prepared("rk4", prep, f).n_singular
 
 
-def test_bind_call_rewrites_its_result_and_validates_once(case):
+def test_bind_call_rewrites_its_result_and_bind_validates(case):
     x, vol, f, h = case
     prep = sphconv.prepare(x, vol, h)
     call, res = sphconv.api.bind("rk2", prep, f)
@@ -204,12 +204,13 @@ def test_bind_call_rewrites_its_result_and_validates_once(case):
     with pytest.raises(ValueError, match=r"f has 3 values but x has"):
         sphconv.api.bind("rk2", prep, f[:3])
     with pytest.raises(ValueError, match=r"cond_limit must be a positive number"):
-        sphconv.api.run_prepared("rk2", prep, f, 0.0)
+        sphconv.api.bind("rk2", prep, f, 0.0)
 
 
 def test_evaluate_into_is_the_only_caller_of_a_routine():
     # One place spells the routine's 14 arguments; a second copy could pass them in
-    # another order and still run.
+    # another order and still run.  (A textual check: it catches `.routine(`, the way
+    # every caller has written it, not a routine fetched into a variable first.)
     root = Path(sphconv.__file__).resolve().parent
     files = [*root.rglob("*.py"), *(root.parent / "benchmarks").glob("*.py")]
     callers = sorted(str(p.relative_to(root.parent)) for p in files

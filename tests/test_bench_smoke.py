@@ -17,6 +17,9 @@ from benchmarks import report  # noqa: E402
 from benchmarks import run as bench_run  # noqa: E402
 from benchmarks.numpy_ref import rk2_numpy  # noqa: E402
 
+# Whole studies or worker processes: left out by `make test-fast` (tests/conftest.py).
+pytestmark = pytest.mark.slow
+
 
 @pytest.mark.parametrize("layout", ["cells", "nodes", "jittered", "random"])
 @pytest.mark.parametrize("eta", [1.0, 3.0, 5.0])

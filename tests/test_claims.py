@@ -413,12 +413,17 @@ def test_layout_parameters_select_by_name_from_the_layout_params_column():
                                                                   "jitter": jitter}))
             rows.append(r)
     cases = pd.DataFrame(rows)
-    m = passes(cases, "j", kind="max_rmse", select={"jitter": 0.1}, dx="coarsest", max=0.0101)
+    # at the coarsest dx jitter 0.1 has rmse coef DX^2 = 0.01 and jitter 0.25 twice that:
+    # a bound halfway between (0.015) separates the two selections
+    m = passes(cases, "j", kind="max_rmse", select={"jitter": 0.1}, dx="coarsest", max=0.015)
     assert "jitter" not in m  # one series selected: nothing varies
-    fails(cases, "j", kind="max_rmse", select={"jitter": 0.25}, dx="coarsest", max=0.0101)
-    # factor 2 between the two jitters (+ float rounding), grouped by the parameter's name
+    fails(cases, "j", kind="max_rmse", select={"jitter": 0.25}, dx="coarsest", max=0.015)
+    # the two jitters' rmse differ by a factor 2 up to the rounding of the ratio the check
+    # forms (an ulp or so; 1e-9 is far above that and far below any real difference),
+    # grouped by the parameter's name: factor 2 agrees, 1.9 does not
     m = passes(cases, "j", kind="agree", across="jitter", factor=2.0 + 1e-9)
     assert "max ratio 2" in m
+    fails(cases, "j", kind="agree", across="jitter", factor=1.9)
     m = fails(cases, "j", kind="slope", select={"jitter": 0.3}, range=[1, 3])
     assert "jitter in: 0.1, 0.25" in m
     assert "jitter" in claims.SELECT_KEYS and "layout_params" not in claims.SELECT_KEYS

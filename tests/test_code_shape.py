@@ -18,9 +18,8 @@ def _excused(node) -> bool:
     return MARK in doc
 
 
-@pytest.mark.parametrize("path", SOURCES, ids=lambda p: str(p.relative_to(PACKAGE)))
-def test_module_and_function_sizes(path):
-    text = path.read_text()
+def _problems(text: str) -> list[str]:
+    """What breaks the limits in a module's source text (empty if nothing does)."""
     tree = ast.parse(text)
     problems = []
     n_lines = len(text.splitlines())
@@ -31,14 +30,23 @@ def test_module_and_function_sizes(path):
             length = node.end_lineno - node.lineno + 1
             if length > MAX_FUNCTION_LINES and not _excused(node):
                 problems.append(f"{node.name} (line {node.lineno}) has {length} lines")
+    return problems
+
+
+@pytest.mark.parametrize("path", SOURCES, ids=lambda p: str(p.relative_to(PACKAGE)))
+def test_module_and_function_sizes(path):
+    problems = _problems(path.read_text())
     assert not problems, (f"{path.relative_to(PACKAGE.parent)}: " + "; ".join(problems)
                           + f" (limit {MAX_MODULE_LINES}/{MAX_FUNCTION_LINES}; split it, or "
                           f"explain in the docstring with {MARK!r})")
 
 
-def test_the_size_check_can_fail(tmp_path):
-    """Negative control: a long function without the excuse is caught."""
-    body = "\n".join(f"    x{i} = {i}" for i in range(MAX_FUNCTION_LINES + 1))
-    tree = ast.parse(f"def f():\n{body}\n")
-    fn = tree.body[0]
-    assert fn.end_lineno - fn.lineno + 1 > MAX_FUNCTION_LINES and not _excused(fn)
+def test_the_size_check_can_fail():
+    """Negative control: the same check flags a long function and a long module, and
+    lets them pass once their docstring says why."""
+    body = "\n".join(f"    x{i} = {i}" for i in range(MAX_FUNCTION_LINES))
+    assert _problems(f"def f():\n{body}\n") == ["f (line 1) has 81 lines"]
+    assert _problems(f'def f():\n    """{MARK} unrolled."""\n{body}\n') == []
+    module = "\n".join(f"x{i} = {i}" for i in range(MAX_MODULE_LINES + 1))
+    assert _problems(module) == [f"module has {MAX_MODULE_LINES + 1} lines"]
+    assert _problems(f'"""{MARK} generated."""\n' + module) == []

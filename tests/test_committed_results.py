@@ -26,6 +26,9 @@ from sphconv.cli import main
 from sphconv.schema import IDENTITY_COLUMNS, columns_of
 from sphconv.store import read_cases
 
+# Whole studies or worker processes: left out by `make test-fast` (tests/conftest.py).
+pytestmark = pytest.mark.slow
+
 COMMITTED = Path(__file__).resolve().parent.parent / "results"
 COMPARED = columns_of("derived", "error", "diagnostic", "status")
 

@@ -163,12 +163,8 @@ def _imported_by_loading(config="configs/paper.toml"):
     return done.stdout.split()
 
 
-def test_loading_a_study_does_not_import_matplotlib():
-    assert "matplotlib" not in _imported_by_loading()
-
-
-def test_loading_a_study_does_not_import_pandas():
-    assert "pandas" not in _imported_by_loading()
+def test_loading_a_study_imports_neither_matplotlib_nor_pandas():
+    assert _imported_by_loading() == []
 
 
 # ------------------------------------------------------------------ layout parameters
@@ -219,7 +215,7 @@ def test_parameters_of_other_layouts_are_ignored():
 @pytest.mark.parametrize("name", ["paper", "stress"])
 def test_shipped_configs_give_the_committed_cases(name):
     """The study files read as before: the cases of configs/<name>.toml, in order, are
-    those of the committed results/<name> (schema 1, upgraded by the reader)."""
+    those of the committed results/<name> (read through the one reader)."""
     from sphconv.schema import CASE_COLUMNS
     from sphconv.store import read_cases
 

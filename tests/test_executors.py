@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from study_runs import slow_smoke_config
 from click.testing import CliRunner
 
 import dask
@@ -23,6 +24,9 @@ from sphconv.config import load_study
 from sphconv.executors import (DASK_HINT, DaskExecutor, ProcessExecutor, available_cores,
                                split_groups)
 from sphconv.study import expand, group_cases
+
+# Whole studies or worker processes: left out by `make test-fast` (tests/conftest.py).
+pytestmark = pytest.mark.slow
 
 ROOT = Path(__file__).resolve().parent.parent
 SMOKE = str(ROOT / "configs" / "smoke.toml")
@@ -70,15 +74,6 @@ def cluster():
     yield lc, client
     client.close()
     lc.close()
-
-
-def _slow_config(tmp_path):
-    # The smoke cases with a larger timing budget, so a run lasts long enough to kill a worker.
-    text = Path(SMOKE).read_text().replace("budget_s = 0.01, min_repeats = 2, max_repeats = 5",
-                                           "budget_s = 0.12, min_repeats = 2, max_repeats = 100000")
-    cfg = tmp_path / "slow.toml"
-    cfg.write_text(text)
-    return cfg
 
 
 def _kill_mid_run(cmd, out, kill):
@@ -164,7 +159,7 @@ def test_exclusive_timing_needs_the_timing_resource(cluster, tmp_path):
 
 def test_killed_dask_worker_loses_only_its_running_cases(cluster, tmp_path):
     lc, client = cluster
-    cfg, out = _slow_config(tmp_path), tmp_path / "k"
+    cfg, out = slow_smoke_config(tmp_path, 0.12), tmp_path / "k"
     pids = client.run(os.getpid)
 
     def kill(proc):
@@ -180,7 +175,7 @@ def test_killed_dask_worker_loses_only_its_running_cases(cluster, tmp_path):
 def test_killed_pool_worker_loses_only_its_running_case(tmp_path):
     import psutil
 
-    cfg, out = _slow_config(tmp_path), tmp_path / "k"
+    cfg, out = slow_smoke_config(tmp_path, 0.12), tmp_path / "k"
 
     def kill(proc):  # one of this run's own pool processes, nothing else
         workers = [p for p in psutil.Process(proc.pid).children()

@@ -4,13 +4,14 @@ See the docstring of sphconv/fields.py for which operations the evaluators use a
 which of their results are machine-independent.
 """
 import math
+import os
 import platform
 
 import numpy as np
 import pytest
 
 from sphconv.fields import FIELDS, _ipow, _libm, _libm_loop, make_field
-from sphconv.machine import cpu_flags, machine_info
+from sphconv.machine import machine_info
 
 EPS = np.finfo(np.float64).eps
 
@@ -186,12 +187,19 @@ def test_machine_info_records_instruction_sets_and_c_library():
     old = ("sphconv_version", "git_commit", "git_dirty", "python", "numpy", "numba", "llvmlite",
            "pandas", "pyarrow", "cpu", "cores", "threads", "threading_layer", "host", "platform")
     assert set(old + new) <= set(info)
-    name, version = platform.libc_ver()
-    assert info["libc"] == (f"{name} {version}".strip() or None)
+    if hasattr(os, "confstr") and platform.system() == "Linux":
+        try:  # glibc's own answer, independent of platform.libc_ver's parsing
+            gnu = os.confstr("CS_GNU_LIBC_VERSION")  # e.g. "glibc 2.36"
+        except (ValueError, OSError):
+            gnu = None
+        if gnu:
+            assert info["libc"] == gnu, (info["libc"], gnu)
     assert isinstance(info["numba_svml"], bool)
     assert info["numpy_simd_baseline"]  # numpy is always built for some baseline
     if platform.machine() == "x86_64" and info["cpu_flags"] is not None:
         flags = info["cpu_flags"].split()
         assert "sse2" in flags  # every x86-64 CPU has SSE2
         assert flags == sorted(flags) and not {"fpu", "vme", "smep"} & set(flags)
-        assert info["cpu_flags"] == cpu_flags()
+        with open("/proc/cpuinfo") as fh:  # every kept flag is one the CPU reports
+            line = next(ln for ln in fh if ln.startswith("flags"))
+        assert set(flags) <= set(line.split(":", 1)[1].split())

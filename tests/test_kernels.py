@@ -13,7 +13,7 @@ import pytest
 
 import reference as ref
 import sphconv
-from sphconv.kernels import pair_table, shape_dw, shape_w
+from sphconv.kernels import pair_table
 
 EPS = np.finfo(np.float64).eps
 NAMES = list(sphconv.KERNELS)
@@ -85,10 +85,6 @@ def test_pair_table_evaluates_this_kernel(name, stretch):
     # with_w=False fills S and Dt the same and leaves Wt alone.
     S2, Wt2, Dt2 = _table(kern.kid, x, h, qscale, c0, c1, kmax, False)
     assert np.array_equal(S2, S) and np.array_equal(Dt2, Dt) and np.all(Wt2 == -7.0)
-    # shape_w / shape_dw go through the same dispatch.
-    for q in np.linspace(0.0, kern.kappa * 1.1, 67):
-        assert shape_w(kern.kid, q) == kern.w(q)
-        assert shape_dw(kern.kid, q) == kern.dw(q)
 
 
 def test_pair_table_stops_at_the_last_particle():
@@ -108,15 +104,11 @@ def test_pair_table_stops_at_the_last_particle():
 
 def test_unknown_kernel_index_raises():
     # One past the registry (and a negative index) must raise, not fall back to some
-    # kernel's values, both in the dispatch of pair_table and of shape_w / shape_dw.
+    # kernel's values, in the dispatch of pair_table.
     x = np.linspace(0.0, 1.0, 5)
     for kid in (len(sphconv.KERNELS), -1):
         with pytest.raises(ValueError, match="unknown kernel index"):
             _table(kid, x, 0.5, 1.0, 0, 5, 2, True)
-        with pytest.raises(ValueError, match="unknown kernel index"):
-            shape_w(kid, 0.5)
-        with pytest.raises(ValueError, match="unknown kernel index"):
-            shape_dw(kid, 0.5)
 
 
 def test_registry_indices_are_positions():

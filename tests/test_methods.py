@@ -82,8 +82,6 @@ def test_registry_metadata_is_consistent():
         assert m.name == name
         assert m.form in ("plain", "closed", "solve")
         assert m.min_neighbours >= 1
-        # Only the 1D line engine exists so far; every method says so (rule 9).
-        assert m.engine == "line" and m.dims == (1,)
         if name.startswith("rk"):
             # Order p reproduces degree p and needs p + 1 points.
             assert m.degree == m.order == ref.rk_order(name)
@@ -459,3 +457,16 @@ def test_reproduction_at_extreme_spacings(method, dx):
     res = sphconv.gradient(method, x, vol, f, h)
     assert np.count_nonzero(res.flag) <= 4
     assert_reproduces(res, x, f, np.full(x.size, 1.0 / dx), h, 2 * h, res.flag == 0, method)
+
+
+def test_list_shows_every_method_with_its_dimensions_and_engine():
+    # `sphconv list` is where a user reads the contract of each method (rule 9): the
+    # dimensions it runs in and the engine that runs it come from the registry.
+    from click.testing import CliRunner
+
+    from sphconv.cli import main
+
+    out = CliRunner().invoke(main, ["list"]).output
+    for name, m in METHODS.items():
+        line = next(ln for ln in out.splitlines() if ln.split()[:1] == [name])
+        assert f"d={','.join(map(str, m.dims))} {m.engine}" in line, line

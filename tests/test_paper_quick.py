@@ -8,10 +8,14 @@ Left out, with the reason:
   not the code (performance is measured by `make bench`, never asserted in tests).
 """
 import pandas as pd
+import pytest
 from click.testing import CliRunner
 from study_runs import reduced_run
 
 from sphconv.cli import main
+
+# Whole studies or worker processes: left out by `make test-fast` (tests/conftest.py).
+pytestmark = pytest.mark.slow
 
 EXCLUDED = ["c3-eta3-most-accurate", "c4-support-costs-time", "c4-w2-costs-more"]
 

@@ -229,7 +229,9 @@ def test_a_new_layout_is_one_registry_entry(monkeypatch):
         (LayoutParam("power", 1.5, check, "exponent of the map"),)))
     x, vol = sphconv.make_particles("stretched", 0.0, 2.0, 0.1, power=2.0)
     assert x[0] == 0.0 and x[-1] == 2.0 and np.all(np.diff(x) > 0)
-    assert vol.sum() == pytest.approx(2.0, rel=1e-14)  # voronoi, the default off a grid
+    # voronoi, the default off a grid: 21 half-gaps summed, each rounded once, so the
+    # total is within ~21 eps = 4.7e-15 of b - a; 1e-14 leaves a factor of two.
+    assert vol.sum() == pytest.approx(2.0, rel=1e-14)
     case = Case("f", "power", "{}", "sph", "cubic_spline", 2.0, 1.0, "stretched",
                 REGISTRY["stretched"].params_json(power=2.0), 0, 0.0, 2.0, 0.1, "voronoi",
                 1e12, "nan")

@@ -11,6 +11,9 @@ from sphconv.methods import METHODS
 from sphconv.stability import stability_matrix
 from sphconv.statuses import STATUSES
 
+# Whole studies or worker processes: left out by `make test-fast` (tests/conftest.py).
+pytestmark = pytest.mark.slow
+
 
 @pytest.fixture(scope="module")
 def stress(tmp_path_factory):

@@ -15,6 +15,7 @@ from study_runs import slow_smoke_config
 
 import sphconv
 from sphconv.cli import main
+from sphconv.errors import UserError
 from sphconv.config import load_study
 from sphconv.study import expand
 
@@ -134,6 +135,7 @@ def test_a_failed_case_is_recorded_and_the_run_goes_on(tmp_path, monkeypatch):
     assert (df.status != "failed").sum() == len(df) - 2
 
 
+@pytest.mark.slow  # kills a whole run mid-way (seconds)
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL])
 def test_killed_run_resumes_with_every_case_once(tmp_path, sig):
     cfg = slow_smoke_config(tmp_path, 0.15)  # each case ~0.15 s: the kill lands mid-study
@@ -198,8 +200,10 @@ def test_columns_are_the_schema_in_order(smoke):
     assert list(df.columns) == [c.name for c in COLUMNS]
     for c in COLUMNS:  # the declared dtypes are the table's
         kind = {"float": "f", "int": "i", "str": "O"}[c.dtype]
-        assert (df[c.name].dtype.kind == kind or (kind == "O" and df[c.name].dtype == "string")
-                or pd.api.types.is_string_dtype(df[c.name])), (c.name, df[c.name].dtype)
+        if kind == "O":  # object or pandas' string dtype, holding text
+            assert pd.api.types.is_string_dtype(df[c.name]), (c.name, df[c.name].dtype)
+        else:
+            assert df[c.name].dtype.kind == kind, (c.name, df[c.name].dtype)
 
 
 def test_failed_row_and_result_row_come_from_one_declaration():
@@ -268,5 +272,15 @@ def test_particles_filter_takes_layout_parameters():
     conds = parse_particles_filter("layout=jittered,jitter=0.25,method=rk2")
     hit = {case for _, case in rows if _matches(case, conds)}
     assert hit and all(c.layout_kwargs["jitter"] == 0.25 and c.method == "rk2" for c in hit)
-    with pytest.raises(Exception, match="did you mean 'jitter'"):
+    with pytest.raises(UserError, match="did you mean 'jitter'"):
         parse_particles_filter("jiter=0.25")
+
+
+def test_series_keys_are_every_case_column_but_resolution_seed_and_function_parts():
+    # SERIES_KEYS is written out (its order orders the points tables); a case column
+    # added to the schema must join it, or series would silently merge across it.
+    from sphconv.schema import CASE_COLUMNS, SERIES_KEYS
+
+    left_out = {"dx", "seed", "function_name", "function_params"}
+    assert set(SERIES_KEYS) == {"scene", *CASE_COLUMNS} - left_out
+    assert len(SERIES_KEYS) == len(set(SERIES_KEYS))

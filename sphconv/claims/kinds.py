@@ -16,10 +16,9 @@ import pandas as pd
 
 from ..analysis import analyse
 from ..schema import ERROR_COLUMNS
-from ..store import read_cases
+from ..store import read_cases, read_manifest
 from ..series import expand_layout_params
 from ..statuses import BROKEN_STATUSES
-from ..store import read_manifest
 from ..util import fmt_value as fmt
 from .schema import KINDS, SLOPE_QUANTITIES, validate_expectation
 from .select import (case_rows, describe, dx_text, dxkey, fit, groups, join, match,
@@ -455,4 +454,4 @@ def check(results_dir) -> pd.DataFrame:
     """
     root = Path(results_dir)
     manifest = read_manifest(root)
-    return evaluate(read_cases(root), list(manifest.get("scenes") or []))
+    return evaluate(read_cases(root, manifest), list(manifest.get("scenes") or []))

@@ -30,12 +30,9 @@ def split_groups(groups):
     """Split each group (cases sharing particles) into cases sharing neighbour windows too,
     largest first.  Each part recomputes only the particles and fields (cheap); the
     neighbour windows, the expensive part of the set-up, stay shared."""
-    parts = []
-    for group in groups:
-        by_window: dict = {}
-        for c in group:
-            by_window.setdefault(c.windows_key, []).append(c)
-        parts.extend(by_window.values())
+    from ..study import by_windows
+
+    parts = [part for group in groups for part in by_windows(group)]
     parts.sort(key=lambda cs: -cs[0].n_particles * len(cs))
     return parts
 
@@ -50,10 +47,10 @@ def _set_threads(threads) -> int:
 
 
 def _failed_rows(cases, exc, threads, host=None):
-    from ..study import _failed_row
+    from ..study import failed_case_row
 
     for c in cases:
-        row = _failed_row(c, exc, threads)
+        row = failed_case_row(c, exc, threads)
         if host:
             row["host"] = host
         yield c, row, None

@@ -13,21 +13,17 @@ from .base import (DASK_HINT, WorkerLost, _failed_rows, _note, _set_threads, _si
 
 __all__ = ["DaskExecutor"]
 
-_CODE_VERSION = None
 _LAUNCH_LOCK = threading.Lock()
 
 
 def _worker_facts():
     """What the client needs to know about a dask worker (runs there, via Client.run)."""
-    global _CODE_VERSION
     import numba
 
-    from ..study import code_version
+    from ..study import code_version  # computed once per worker process
 
-    if _CODE_VERSION is None:
-        _CODE_VERSION = code_version()
     return {"host": socket.gethostname(), "cores": available_cores(),
-            "numba_threads": int(numba.config.NUMBA_NUM_THREADS), "code_version": _CODE_VERSION}
+            "numba_threads": int(numba.config.NUMBA_NUM_THREADS), "code_version": code_version()}
 
 
 def _dask_task(cases, timings, threads, threads_by_worker, want):

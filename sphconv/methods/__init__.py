@@ -9,7 +9,8 @@ Modules
 * ``line_closed``  rk1, rk2: the paper's closed forms;
 * ``line_rkp``     rk0 ... rk6 (and rk1_solve, rk2_solve): the moment system of order p;
 * ``linalg``       batched small Cholesky factorisation, triangular solves, inverse and
-                   1-norm on chunk rows, shared by every engine;
+                   1-norm on chunk rows (used by line_rkp; written for a d-dimensional
+                   engine to reuse);
 * ``basis``        monomial exponent and moment index tables per (dimension, order).
 
 A d-dimensional engine is to be added beside ``line`` as its own modules, reusing

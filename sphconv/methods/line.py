@@ -42,11 +42,6 @@ from .._jit import jit
 from ..kernels import pair_table
 from ..statuses import FLAG_FEW, FLAG_ILLCOND, FLAG_SINGULAR
 
-__all__ = ["_CHUNK", "_LIGHT", "_ROW", "_ROWU", "_R", "_few", "_hull", "_worth",
-           "_block_end", "_block_tables", "_sweep", "_sweep_chunk", "_no_flush", "_accumulate",
-           "_flag",
-           "_chunk", "_run_chunks"]
-
 _CHUNK = 256
 _LIGHT = 512  # chunk of the one-accumulator methods (sph, sph_diff): less overhead per pair
 # Accumulator row r of a chunk starts at r * _ROW.  The padding keeps rows from being a

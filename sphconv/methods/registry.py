@@ -60,6 +60,7 @@ from dataclasses import dataclass
 
 from .line_closed import rk1_routine, rk2_routine
 from .line_plain import cgck_routine, kgc_routine, sph_diff_routine, sph_routine
+from ..util import lookup
 from .line_rkp import rkp_routine
 
 __all__ = ["Method", "METHODS", "get_method", "MAX_ORDER"]
@@ -123,6 +124,4 @@ METHODS: dict[str, Method] = {
 
 def get_method(name: str) -> Method:
     """Look a method up by name; ValueError names the allowed ones."""
-    from ..util import lookup
-
     return lookup(METHODS, name, "method")
