@@ -32,7 +32,7 @@ test-nojit: $(STAMP)
 	NUMBA_DISABLE_JIT=1 $(BIN)/python -m pytest -q -p no:cacheprovider -W ignore::RuntimeWarning $(NOJIT_TESTS)
 
 paper: $(STAMP)
-	$(BIN)/sphconv run configs/paper.toml --threads 1
+	$(BIN)/sphconv run configs/paper.toml
 	$(BIN)/sphconv plot results/paper --format png --format pdf
 	$(BIN)/sphconv check results/paper --report results/paper/report.md
 	$(BIN)/python -m sphconv.readme

@@ -10,13 +10,16 @@ Everything here returns plain dicts (one per table row); ``run.py`` orchestrates
   a ``Prepared`` built once by ``sphconv.prepare``), outputs preallocated;
 * ``n_pairs = sum(hi - lo)``: ordered (i, j) pairs evaluated, the particle itself
   included;
-* a timing is the median of ``repeats`` wall-clock runs (``time.perf_counter``) after
-  one warm-up call, whose time is kept as ``warmup_s``; min, max and the quartiles
-  are kept too, with the CPU time of the process over the same runs (all threads), so
-  that contention from other processes on the machine shows up as wall > CPU / threads.
+* a timing is the median of ``repeats`` wall-clock samples (``time.perf_counter``)
+  after the first call (its time kept as ``warmup_s``) and a warm-up; each sample is a
+  loop of ``loops`` calls, calibrated to last at least ``MIN_SAMPLE_S`` (10 ms, the
+  protocol of ``sphconv.timing``), and times are per call; min, max and the quartiles
+  are kept too, with the CPU time of the process over the same samples (all threads),
+  so that contention from other processes shows up as wall > CPU / threads.
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import platform
@@ -193,6 +196,10 @@ def call(method, c: BenchCase, cond_limit=1e12):
 # --------------------------------------------------------------------- timing
 
 
+#: Shortest timed sample: the loop count of each callable is calibrated to reach it.
+MIN_SAMPLE_S = 0.01
+
+
 def repeats_for(first_s: float, min_repeats: int, budget_s: float, max_repeats: int = 200):
     """Enough repeats to fill ``budget_s`` seconds, at least ``min_repeats``."""
     if first_s <= 0:
@@ -210,45 +217,57 @@ def summarise(wall, cpu) -> dict:
     }
 
 
-def time_calls(fns, min_repeats=5, budget_s=1.0):
-    """Time each zero-argument callable in ``fns`` (a dict); repeats are interleaved.
+def time_calls(fns, min_repeats=5, budget_s=1.0, min_sample_s=MIN_SAMPLE_S):
+    """Time each zero-argument callable in ``fns`` (a dict); samples are interleaved.
 
-    Each callable is warmed up once (time kept as ``warmup_s``), then all of them run in
-    turn ``repeats`` times, so that a burst of load from elsewhere hits every one of
-    them alike; this is what makes the ratios of the ``targets`` table fair.
+    Each callable is called once (its time kept as ``warmup_s``: compiling or loading
+    the cache), then its loop count is calibrated as in ``sphconv.timing`` (1, 2, 5,
+    10, ... calls until a loop lasts ``min_sample_s``; these calls are the warm-up),
+    then all of them run in turn ``repeats`` times, each sample a loop of its
+    ``loops`` calls, so that a burst of load from elsewhere hits every one of them
+    alike; this is what makes the ratios of the ``targets`` table fair.  Times are per
+    call (the loop's time divided by ``loops``).
     """
+    from sphconv.timing import calibrate
+
     warm = {}
     for name, fn in fns.items():
         t = time.perf_counter()
         fn()
         warm[name] = time.perf_counter() - t
-    # a second untimed call: the first may have included loading from the cache
-    first = {}
+    loops, sample = {}, {}
     for name, fn in fns.items():
-        t = time.perf_counter()
-        fn()
-        first[name] = time.perf_counter() - t
-    reps = repeats_for(sum(first.values()), min_repeats, budget_s)
+        with thread_count(fn):
+            loops[name] = calibrate(fn, min_sample_s)
+            t = time.perf_counter()  # one more loop each, untimed in the results
+            for _ in range(loops[name]):
+                fn()
+            sample[name] = time.perf_counter() - t
+    reps = repeats_for(sum(sample.values()), min_repeats, budget_s)
     wall = {name: [] for name in fns}
     cpu = {name: [] for name in fns}
     with ForeignLoad() as fl:
         for _ in range(reps):
             for name, fn in fns.items():
-                c0 = time.process_time()
-                t0 = time.perf_counter()
-                fn()
-                wall[name].append(time.perf_counter() - t0)
-                cpu[name].append(time.process_time() - c0)
+                k = loops[name]
+                with thread_count(fn):
+                    c0 = time.process_time()
+                    t0 = time.perf_counter()
+                    for _ in range(k):
+                        fn()
+                    wall[name].append((time.perf_counter() - t0) / k)
+                    cpu[name].append((time.process_time() - c0) / k)
     out = {}
     for name in fns:
         row = summarise(wall[name], cpu[name])
         row["warmup_s"] = warm[name]
+        row["loops"] = loops[name]
         row["foreign_cpu_cores"] = fl.cores
         out[name] = row
     return out
 
 
-def measure(fns, min_repeats=5, budget_s=1.0, quiet=None, log=None):
+def measure(fns, min_repeats=5, budget_s=1.0, quiet=None, log=None, min_sample_s=MIN_SAMPLE_S):
     """``time_calls`` on a quiet machine if possible.
 
     With ``quiet = (threshold, max_wait_s, attempts)``: wait until other processes use
@@ -258,7 +277,7 @@ def measure(fns, min_repeats=5, budget_s=1.0, quiet=None, log=None):
     number of attempts in ``attempts``.
     """
     if not quiet:
-        res = time_calls(fns, min_repeats, budget_s)
+        res = time_calls(fns, min_repeats, budget_s, min_sample_s)
         for r in res.values():
             r["attempts"] = 1
         return res
@@ -266,7 +285,7 @@ def measure(fns, min_repeats=5, budget_s=1.0, quiet=None, log=None):
     best = None
     for k in range(1, attempts + 1):
         wait_for_quiet(threshold, max_wait_s, log)
-        res = time_calls(fns, min_repeats, budget_s)
+        res = time_calls(fns, min_repeats, budget_s, min_sample_s)
         load = next(iter(res.values()))["foreign_cpu_cores"]
         if best is None or load < best[0]:
             best = (load, res)
@@ -277,17 +296,42 @@ def measure(fns, min_repeats=5, budget_s=1.0, quiet=None, log=None):
     return best[1]
 
 
-def with_threads(nthreads: int, fn):
-    import numba
+class with_threads:
+    """``fn`` run at exactly ``threads`` Numba threads.  ``time_calls`` sets the count
+    once around each timed loop (so the loop measures ``fn``, not the switch); a call
+    outside such a loop switches the count itself and restores it."""
 
-    def run():
+    def __init__(self, threads: int, fn):
+        self.threads, self.fn = int(threads), fn
+
+    def __call__(self):
+        import numba
+
         old = numba.get_num_threads()
-        numba.set_num_threads(nthreads)
+        if old == self.threads:
+            return self.fn()
+        numba.set_num_threads(self.threads)
         try:
-            fn()
+            return self.fn()
         finally:
             numba.set_num_threads(old)
-    return run
+
+
+@contextlib.contextmanager
+def thread_count(fn):
+    """Numba's thread count set to ``fn.threads`` (if it has one) inside the block."""
+    import numba
+
+    want = getattr(fn, "threads", None)
+    old = numba.get_num_threads()
+    if want is None or want == old:
+        yield
+        return
+    numba.set_num_threads(want)
+    try:
+        yield
+    finally:
+        numba.set_num_threads(old)
 
 
 def rate_columns(row: dict, n_pairs: int, threads: int) -> dict:

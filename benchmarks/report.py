@@ -5,6 +5,8 @@ from pathlib import Path
 
 import numpy as np
 
+from . import report_threads
+
 TARGETS = {
     "numpy_ratio": 25.0,      # rk2 at least 25x faster than the NumPy reference
     "rk2_over_sph": 3.0,      # rk2 at most 3x slower than sph
@@ -113,6 +115,7 @@ def targets_rows(df) -> list[dict]:
                 f"(bytes/particle)", float(row.bytes_per_particle), T["bytes_per_particle"],
                 "", f"whole public pipeline; the jitted evaluation itself adds "
                     f"{row.kernel_bytes_per_particle:.2f}")
+    report_threads.target_rows(df, at_least, at_most)
     return rows
 
 
@@ -129,7 +132,8 @@ def targets_markdown(df) -> str:
         f"{first.get('numba', '?')}, llvmlite {first.get('llvmlite', '?')}, threading layer "
         f"{first.get('threading_layer', '?')}; load average {first.get('load_avg_start', float('nan')):.2f} "
         f"at start, {first.get('load_avg_end', float('nan')):.2f} at end (the machine is shared).",
-        "Times are medians of interleaved repeats after a warm-up (see benchmarks/core.py).",
+        "Times are medians of interleaved samples after a warm-up, each sample a loop "
+        "calibrated to last at least 10 ms (see benchmarks/core.py).",
         "",
     ]
     if mode != "full":
@@ -146,6 +150,7 @@ def targets_markdown(df) -> str:
         lines += ["", f"Other processes used at most {timed.foreign_cpu_cores.max():.2f} cores "
                       f"(median {timed.foreign_cpu_cores.median():.2f}) during the timed repeats "
                       "(column `foreign_cpu_cores`)."]
+    lines += report_threads.tables(df)
     if any(r["met"] == "no" for r in rows):
         lines += ["", *notes(df)]
     return "\n".join(lines) + "\n"
@@ -219,6 +224,7 @@ def figures(df, out: Path) -> list[Path]:
         d = df[df.suite == suite]
         if len(d):
             made.append(draw(d, out))
+    made += report_threads.figures(df, out, _save)
     return made
 
 

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import core
+from . import core, threads_api
 
 ALL_METHODS = ["sph", "sph_diff", "kgc", "cgck", "rk1", "rk2", "rk2_solve", "rk4"]
 ETA_SUBSET = ["sph", "kgc", "rk1", "rk2"]
@@ -35,6 +35,14 @@ def full_config() -> dict:
         "compile_methods": ALL_METHODS,
         "min_repeats": 7,
         "budget_s": 1.5,
+        "min_sample_s": 0.01,
+        "crossover_n": [2 ** k for k in range(5, 21)],
+        "crossover_budget_s": 0.3,
+        "paper_budget_s": 0.1,
+        "paper_stride": 1,
+        "overhead_n": [2 ** 17, 2 ** 20],
+        "overhead_eta": [1.0, 3.0],
+        "overhead_budget_s": 0.5,
         "quiet": (0.25, 300.0, 4),
         "out": core.ROOT / "results" / "bench",
     }
@@ -55,6 +63,14 @@ def quick_config() -> dict:
         "compile_methods": ["rk2"],
         "min_repeats": 3,
         "budget_s": 0.2,
+        "min_sample_s": 0.01,
+        "crossover_n": [2 ** k for k in (5, 8, 11, 14)],
+        "crossover_budget_s": 0.1,
+        "paper_budget_s": 0.05,
+        "paper_stride": 20,
+        "overhead_n": [2 ** 14],
+        "overhead_eta": [3.0],
+        "overhead_budget_s": 0.1,
         "quiet": None,
         "out": core.ROOT / "results" / "bench" / "quick",
     }
@@ -65,7 +81,9 @@ def tiny_config() -> dict:
     cfg = quick_config()
     cfg.update(mode="tiny", n_sweep=[2 ** 8, 2 ** 9], n_sweep_other=[2 ** 8],
                n_threads_case=2 ** 9, n_ratio_case=2 ** 9, memory_n=[], compile_methods=[],
-               min_repeats=1, budget_s=0.0)
+               min_repeats=1, budget_s=0.0, min_sample_s=0.0, crossover_n=[2 ** 5, 2 ** 9],
+               crossover_budget_s=0.0, paper_budget_s=0.0, paper_stride=100,
+               overhead_n=[2 ** 9], overhead_budget_s=0.0)
     return cfg
 
 
@@ -92,7 +110,8 @@ def suite_n_sweep(cfg, log) -> list[dict]:
             c = core.make_case("cells", eta, n)
             meth = METHODS[method]
             r = core.measure({method: lambda: core.call(meth, c)}, cfg["min_repeats"],
-                             cfg["budget_s"], cfg["quiet"], log)[method]
+                             cfg["budget_s"], cfg["quiet"], log,
+                         cfg["min_sample_s"])[method]
             row = {"suite": "n_sweep", **_case_cols(c, method), "threads": threads, **r}
             rows.append(core.rate_columns(row, c.n_pairs, threads))
             log(f"n_sweep {method:9s} eta={eta:g} n=2^{int(np.log2(n)):<2d} "
@@ -112,7 +131,8 @@ def suite_threads(cfg, log) -> list[dict]:
     for method in cfg["methods"]:
         meth = METHODS[method]
         fns = {t: core.with_threads(t, lambda: core.call(meth, c)) for t in counts}
-        res = core.measure(fns, cfg["min_repeats"], cfg["budget_s"], cfg["quiet"], log)
+        res = core.measure(fns, cfg["min_repeats"], cfg["budget_s"], cfg["quiet"], log,
+                         cfg["min_sample_s"])
         t1 = res[1]["time_median_s"]
         for t in counts:
             row = {"suite": "threads", **_case_cols(c, method), "threads": t, **res[t],
@@ -139,7 +159,8 @@ def suite_ratios(cfg, log) -> list[dict]:
         "rk2_numpy": lambda: rk2_numpy(p.x, p.volume, c.f, p.h, w.lo, w.hi, p.qscale, p.norm,
                                        1e12),
     }
-    res = core.measure(fns, cfg["min_repeats"], 2 * cfg["budget_s"], cfg["quiet"], log)
+    res = core.measure(fns, cfg["min_repeats"], 2 * cfg["budget_s"], cfg["quiet"], log,
+                         cfg["min_sample_s"])
     rows = []
     for name, r in res.items():
         row = {"suite": "ratio", **_case_cols(c, name), "threads": 1, **r}
@@ -199,6 +220,9 @@ def run_suites(cfg, log=print, subprocesses=True) -> "pandas.DataFrame":
     rows += suite_ratios(cfg, log)
     rows += suite_threads(cfg, log)
     rows += suite_n_sweep(cfg, log)
+    rows += threads_api.suite_crossover(cfg, log)
+    rows += threads_api.suite_paper_threads(cfg, log)
+    rows += threads_api.suite_api_overhead(cfg, log)
     if subprocesses:
         rows += suite_memory(cfg, log)
         rows += suite_compile(cfg, log)

@@ -1,4 +1,4 @@
-"""Observed order of accuracy, work-precision fronts and cheapest-method tables.
+"""Observed order of accuracy and work-precision fronts (the cheapest table: sphconv.cheapest).
 
 Everything here reads the tidy ``cases`` table that ``sphconv run`` writes (one row
 per scene and case) and returns new tables; nothing is drawn.  sphconv.plots and
@@ -83,7 +83,6 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .particles import describe_layout_params
 from .schema import ERROR_COLUMNS, SERIES_KEYS  # declared with the columns, pandas-free
 from .statuses import BROKEN_STATUSES, ROUNDOFF_FACTOR, STATUSES, status_rank
 from .stats import CONFIDENCE, fit_loglog, t_quantile
@@ -94,7 +93,7 @@ __all__ = [
     "SERIES_KEYS", "ERROR_COLUMNS", "BROKEN_STATUSES", "ROUNDOFF_FACTOR", "MIN_FIT_POINTS",
     "PREASYMPTOTIC_ABS_TOL", "PREASYMPTOTIC_REL_TOL", "CONFIDENCE",
     "series_keys", "aggregate_seeds", "analyse", "fit_points", "slopes",
-    "fit_loglog", "t_quantile", "work_precision", "cheapest_table", "write_slopes",
+    "fit_loglog", "t_quantile", "work_precision", "write_slopes",
     "write_analysis",
 ]
 
@@ -152,6 +151,8 @@ def aggregate_seeds(cases: pd.DataFrame, column: str = "rmse") -> pd.DataFrame:
             "n_particles": _num(cases, "n_particles"), "h": _num(cases, "h"),
             "roundoff_floor": _num(cases, "roundoff_floor"), "time_s": _num(cases, "time_s"),
             "time_min_s": _num(cases, "time_min_s"), "time_max_s": _num(cases, "time_max_s"),
+            "time_unstable": _num(cases, "time_unstable", 0.0),
+            "threads": _num(cases, "threads", 1.0),
             "n_singular": _num(cases, "n_singular", 0.0),
             "n_nonfinite": _num(cases, "n_nonfinite", 0.0),
             "n_fixed": _num(cases, "n_fixed", 0.0),
@@ -164,6 +165,7 @@ def aggregate_seeds(cases: pd.DataFrame, column: str = "rmse") -> pd.DataFrame:
         n_particles=("n_particles", "median"), h=("h", "mean"),
         roundoff_floor=("roundoff_floor", "max"), time_s=("time_s", "median"),
         time_min_s=("time_min_s", "min"), time_max_s=("time_max_s", "max"),
+        time_unstable=("time_unstable", "max"), threads=("threads", "max"),
         n_singular=("n_singular", "sum"), n_nonfinite=("n_nonfinite", "sum"),
         n_fixed=("n_fixed", "sum"),
     ).reset_index()
@@ -175,6 +177,8 @@ def aggregate_seeds(cases: pd.DataFrame, column: str = "rmse") -> pd.DataFrame:
     agg.insert(len(keys) + 1, "column", column)
     agg["value"] = value
     agg["status"] = [STATUSES[r] for r in agg["_rank"]]
+    agg["time_unstable"] = agg["time_unstable"].fillna(0).astype(bool)
+    agg["threads"] = agg["threads"].fillna(1).astype(int)
     for c in ("n_singular", "n_nonfinite", "n_fixed", "seeds"):
         agg[c] = agg[c].astype(int)
     agg["message"] = ""
@@ -386,62 +390,6 @@ def work_precision(cases: pd.DataFrame, column: str = "rmse") -> pd.DataFrame:
     return fit_points(cases, column)
 
 
-# ------------------------------------------------------------------ cheapest
-
-
-def _fmt_time(t: float) -> str:
-    if not math.isfinite(t):
-        return "-"
-    for unit, scale in (("s", 1.0), ("ms", 1e-3), ("us", 1e-6)):
-        if t >= scale:
-            return f"{t / scale:.3g} {unit}"
-    return f"{t * 1e9:.3g} ns"
-
-
-def cheapest_table(cases: pd.DataFrame | None, targets=(1e-2, 1e-4, 1e-6, 1e-8),
-                   column: str = "rmse", points: pd.DataFrame | None = None) -> str:
-    """Markdown: for each scene (and function) and error target, the fastest point reaching it.
-
-    A point reaches a target when its seed-aggregated ``column`` is at most the target;
-    among those the smallest ``time_s`` wins (ties: the smaller error).  Singular,
-    non-finite and failed points never count.  A target nobody reaches says so, with
-    the smallest error the scene did reach.  ``points`` (the long points table of
-    :func:`analyse`, already computed) saves analysing ``cases`` again.
-    """
-    pts = (work_precision(cases, column) if points is None
-           else points[points["column"] == column].reset_index(drop=True))
-    if pts.empty:
-        return f"_No cases with a {column} column._\n"
-    keys = [k for k in series_keys(pts) if k not in ("scene", "method", "eta", "function")]
-    ok = pts[~pts["status"].isin(BROKEN_STATUSES) & np.isfinite(pts["value"])
-             & np.isfinite(pts["time_s"])]
-    lines = [f"| scene | function | target {column} | method | eta | variant | dx | N | "
-             f"{column} | time |", "|---|---|---|---|---|---|---|---|---|---|"]
-    group = [k for k in ("scene", "function") if k in pts.columns]
-    for gvals, g in pts.groupby(group, dropna=False, sort=True):
-        gvals = gvals if isinstance(gvals, tuple) else (gvals,)
-        scene = gvals[0] if "scene" in group else ""
-        func = gvals[group.index("function")] if "function" in group else ""
-        gok = ok.loc[ok.index.intersection(g.index)]
-        varying = [k for k in keys if g[k].nunique(dropna=False) > 1]
-        for target in targets:
-            hit = gok[gok["value"] <= target]
-            if hit.empty:
-                best = gok["value"].min() if not gok.empty else math.nan
-                lines.append(f"| {scene} | {func} | {target:.0e} | not reached "
-                             f"(best {best:.3g}) | | | | | | |")
-                continue
-            r = hit.sort_values(["time_s", "value"]).iloc[0]
-            variant = ", ".join(describe_layout_params(r[k]) if k == "layout_params"
-                                else f"{k}={fmt_value(r[k], 12)}" for k in varying)
-            eta = fmt_value(r["eta"], 12) if "eta" in r else ""
-            n = f"{int(r['n_particles'])}" if math.isfinite(r["n_particles"]) else "-"
-            lines.append(f"| {scene} | {func} | {target:.0e} | {r.get('method', '')} | {eta} | "
-                         f"{variant} | {r['dx']:.4g} | {n} | {r['value']:.3g} | "
-                         f"{_fmt_time(float(r['time_s']))} |")
-    return "\n".join(lines) + "\n"
-
-
 # ------------------------------------------------------------------ writing
 
 
@@ -467,6 +415,8 @@ def write_analysis(results_dir, targets=(1e-2, 1e-4, 1e-6, 1e-8)) -> list[Path]:
     points, slope_rows = analyse(read_cases(root))  # once, for the tables and cheapest.md
     paths = _write_points_and_slopes(root, points, slope_rows)
     md = root / "cheapest.md"
+    from .cheapest import cheapest_table
+
     text = cheapest_table(None, targets, points=points)
     atomic_write(md, lambda p: p.write_text(text))
     return paths + [md]

@@ -31,15 +31,19 @@ import functools
 import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
+from .checks import first_nonfinite, flag_overflow, scan_particles
+from .compilenote import first_call, is_warm
 from .kernels import Kernel, get_kernel
 from .methods import Method, get_method
-from .neighbours import windows
+from .neighbours import windows_and_pairs
 from .statuses import FLAG_NAMES
+from .threads import limit_threads, threads_for
 
 __all__ = ["gradient", "GradientResult", "DEFAULT_COND_LIMIT", "prepare", "Prepared", "Windows",
-           "bind", "run_prepared", "evaluate_into"]
+           "bind", "run_prepared", "evaluate_into", "BoundCall"]
 
 #: Default bound on the scaled condition number.  Round-off in the corrected
 #: gradient grows like cond * eps; 1e12 keeps that below about 1e-4 relative,
@@ -64,13 +68,20 @@ class GradientResult:
         0 ok, else a code of ``sphconv.statuses.FLAG_NAMES`` (too few neighbours,
         singular, ill-conditioned).
     n_neighbours : ndarray of int64, shape (n,)
-        Neighbours of each particle, the particle itself included.
+        Neighbours of each particle, the particle itself included (read-only; computed
+        on first access from ``neighbours`` and shared by every result on them).
+    neighbours : Windows
+        The neighbour structure the evaluation used.
     """
 
     grad: np.ndarray
     cond: np.ndarray
     flag: np.ndarray
-    n_neighbours: np.ndarray
+    neighbours: "Windows"
+
+    @property
+    def n_neighbours(self) -> np.ndarray:
+        return self.neighbours.n_neighbours
 
     @property
     def n_singular(self) -> int:
@@ -95,15 +106,18 @@ class Windows:
     ----------
     lo, hi : ndarray of int64, shape (n,)
         First neighbour and one past the last neighbour of each particle.
+    n_pairs : int
+        Ordered pairs (i, j) an evaluation visits, ``(i, i)`` included.
     """
 
     lo: np.ndarray
     hi: np.ndarray
+    n_pairs: int
 
     @classmethod
     def build(cls, x: np.ndarray, radius: float) -> "Windows":
         """The windows of sorted positions ``x`` (shape (n,)) for support ``radius``."""
-        return cls(*windows(x, radius))
+        return cls(*windows_and_pairs(x, radius))
 
     @functools.cached_property
     def n_neighbours(self) -> np.ndarray:
@@ -112,11 +126,6 @@ class Windows:
         n = self.hi - self.lo
         n.flags.writeable = False
         return n
-
-    @property
-    def n_pairs(self) -> int:
-        """Ordered pairs (i, j) an evaluation visits, ``(i, i)`` included."""
-        return int(self.n_neighbours.sum())
 
 
 @dataclass(frozen=True)
@@ -170,19 +179,31 @@ class Prepared:
         """Output arrays for one evaluation (uninitialised; every routine writes all of them)."""
         n = self.n
         return GradientResult(np.empty(n), np.empty(n), np.empty(n, dtype=np.int8),
-                              self.neighbours.n_neighbours)
+                              self.neighbours)
 
 
 def _array(name, a, n=None):
-    arr = np.ascontiguousarray(a, dtype=np.float64)
+    """``a`` as a C-contiguous float64 array of shape (n,), or ValueError naming ``name``
+    (finiteness is checked by the callers, in one jitted pass: ``sphconv.checks``)."""
+    if np.iscomplexobj(a):
+        raise ValueError(f"{name} must be real; got a complex array (differentiate the real "
+                         "and imaginary parts as two fields)")
+    try:
+        arr = np.ascontiguousarray(a, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be an array of real numbers; got {type(a).__name__} "
+                         f"({exc})") from None
     if arr.ndim != 1:
         raise ValueError(f"{name} must be a 1D array; got shape {arr.shape}")
     if n is not None and arr.size != n:
         raise ValueError(f"{name} has {arr.size} values but x has {n}; they must match")
-    if not np.all(np.isfinite(arr)):
-        bad = int(np.flatnonzero(~np.isfinite(arr))[0])
-        raise ValueError(f"{name} must be finite; {name}[{bad}] = {arr[bad]!r}")
     return arr
+
+
+def _finite(name, arr):
+    bad = first_nonfinite(arr)
+    if bad >= 0:
+        raise ValueError(f"{name} must be finite; {name}[{bad}] = {arr[bad]!r}")
 
 
 def _positive_number(name, value, finite=True):
@@ -194,12 +215,20 @@ def _positive_number(name, value, finite=True):
 
 
 def _check_positions(x, volume):
-    if np.any(volume <= 0):
-        raise ValueError("volume must be positive at every particle")
-    if x.size > 1 and np.any(np.diff(x) <= 0):
-        bad = int(np.flatnonzero(np.diff(x) <= 0)[0])
+    """The particle checks of ``prepare``, in this order: finite x, finite volume,
+    positive volume, strictly increasing x (one jitted pass, ``checks.scan_particles``)."""
+    bad_x, bad_v, bad_pos, bad_order = scan_particles(x, volume)
+    if bad_x >= 0:
+        raise ValueError(f"x must be finite; x[{bad_x}] = {x[bad_x]!r}")
+    if bad_v >= 0:
+        raise ValueError(f"volume must be finite; volume[{bad_v}] = {volume[bad_v]!r}")
+    if bad_pos >= 0:
+        raise ValueError(f"volume must be positive at every particle; volume[{bad_pos}] = "
+                         f"{volume[bad_pos]!r}")
+    if bad_order >= 0:
+        b = bad_order
         raise ValueError(
-            f"x must be strictly increasing; x[{bad}] = {x[bad]!r} >= x[{bad + 1}] = {x[bad + 1]!r}"
+            f"x must be strictly increasing; x[{b}] = {x[b]!r} >= x[{b + 1}] = {x[b + 1]!r}"
             " (sort the particles and merge coincident ones)")
 
 
@@ -280,33 +309,78 @@ def evaluate_into(prepared: Prepared, method: Method, f: np.ndarray, cond_limit:
     shape (n,) (``bind`` and ``run_prepared`` check it), ``out`` a ``GradientResult`` of
     ``prepared.new_result()``; ``out.grad``, ``out.cond`` and ``out.flag`` are overwritten.
     """
+    routine = method.routine
+    if not is_warm(routine):  # the first call in this process: compiles, or loads the cache
+        with first_call(routine, f"{method.name} ({routine.__name__})"):
+            _run(prepared, routine, method.order, f, cond_limit, out)
+        return
+    _run(prepared, routine, method.order, f, cond_limit, out)
+
+
+def _run(prepared, routine, order, f, cond_limit, out):
     w = prepared.neighbours
-    method.routine(prepared.x, prepared.volume, f, prepared.h, prepared.kernel.kid,
-                   prepared.qscale, prepared.norm, w.lo, w.hi, method.order, float(cond_limit),
-                   out.grad, out.cond, out.flag)
+    routine(prepared.x, prepared.volume, f, prepared.h, prepared.kernel.kid, prepared.qscale,
+            prepared.norm, w.lo, w.hi, order, float(cond_limit), out.grad, out.cond, out.flag)
+    flag_overflow(out.grad, out.flag)  # what no flag explains yet: an overflowed sum
 
 
-def bind(method, prepared: Prepared, f, cond_limit=DEFAULT_COND_LIMIT):
-    """Validate once; return ``(call, result)``, where ``call()`` re-runs the routine into
-    ``result`` (a ``GradientResult``).
+class BoundCall:
+    """A validated evaluation, ready to run: ``call()`` runs ``evaluate_into`` into
+    ``call.result`` with the thread count of ``call.threads`` (``sphconv.threads``:
+    1 below the parallel crossover).  Made by ``bind``.
 
-    ``call`` does nothing but ``evaluate_into`` with outputs preallocated, which is
-    what a study times.  ``method`` is a name of ``sphconv.METHODS``; ``f`` has shape (n,).
+    Calling it inside ``limit_threads(call.threads)`` (what a study's timing loop does)
+    skips the per-call switch of Numba's thread count.
+    """
+
+    __slots__ = ("prepared", "method", "f", "cond_limit", "result", "threads")
+
+    def __init__(self, prepared, method, f, cond_limit, result):
+        self.prepared, self.method, self.f = prepared, method, f
+        self.cond_limit, self.result = cond_limit, result
+        self.threads = threads_for(method.name, prepared.n, prepared.neighbours.n_pairs)
+
+    def __call__(self) -> None:
+        if self.threads < numba.get_num_threads():
+            with limit_threads(self.threads):
+                evaluate_into(self.prepared, self.method, self.f, self.cond_limit, self.result)
+        else:
+            evaluate_into(self.prepared, self.method, self.f, self.cond_limit, self.result)
+
+
+def bind(method, prepared: Prepared, f, cond_limit=DEFAULT_COND_LIMIT, out=None):
+    """Validate once; return ``(call, result)``, where ``call()`` (a ``BoundCall``)
+    re-runs the routine into ``result`` (a ``GradientResult``).
+
+    ``call`` does nothing but ``evaluate_into`` with outputs preallocated (and the
+    serial/parallel choice of ``sphconv.threads``), which is what a study times.
+    ``method`` is a name of ``sphconv.METHODS``; ``f`` has shape (n,), finite.  ``out``:
+    a ``GradientResult`` of an earlier call on the same ``prepared`` to write into again
+    (no allocation; its arrays are overwritten), else a new one.
     """
     meth = get_method(method)
     _positive_number("cond_limit", cond_limit, finite=False)
     f = _array("f", f, prepared.n)
-    res = prepared.new_result()
-    return functools.partial(evaluate_into, prepared, meth, f, float(cond_limit), res), res
+    _finite("f", f)
+    if out is None:
+        out = prepared.new_result()
+    elif not (isinstance(out, GradientResult) and out.neighbours is prepared.neighbours):
+        raise ValueError("out must be a GradientResult of an earlier call on the same "
+                         "Prepared (run_prepared(..., out=res) with res from that Prepared)")
+    call = BoundCall(prepared, meth, f, float(cond_limit), out)
+    return call, out
 
 
-def run_prepared(method, prepared: Prepared, f, cond_limit=DEFAULT_COND_LIMIT) -> GradientResult:
+def run_prepared(method, prepared: Prepared, f, cond_limit=DEFAULT_COND_LIMIT,
+                 out=None) -> GradientResult:
     """Gradient of ``f`` (shape (n,)) by ``method`` on ``prepared`` particles (see ``prepare``).
 
     The same numbers as ``gradient`` on the same inputs; only ``f``, ``method`` and
-    ``cond_limit`` are checked (the particles were, by ``prepare``).
+    ``cond_limit`` are checked (the particles were, by ``prepare``).  With ``out`` (a
+    result of an earlier call on this ``prepared``) nothing is allocated: the call then
+    costs the routine plus one pass over ``f``.
     """
-    call, res = bind(method, prepared, f, cond_limit)
+    call, res = bind(method, prepared, f, cond_limit, out)
     call()
     return res
 

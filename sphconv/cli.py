@@ -1,16 +1,21 @@
 """The ``sphconv`` command: a thin click layer over config, study, store, analysis and plots.
 
 Exit codes: 0 every case ran, 1 some case failed (or a claim failed, for ``check``),
-2 a usage or configuration error, 130 interrupted (finished cases are kept).
+2 a usage or configuration error (a damaged or foreign results folder, a path that
+cannot be written as given), 3 the system refused a write (disk full, file-size limit,
+read-only, permission: see sphconv.fileio; finished cases are kept and the lock is
+released), 130 interrupted (finished cases are kept).
 """
 from __future__ import annotations
 
+import math
 import sys
 from pathlib import Path
 
 import click
 
 from .errors import UserError
+from .limits import MAX_BUDGET_S, MAX_RETRIES, MAX_WORKERS
 from .store import atomic_write
 
 EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 1, 2, 130
@@ -23,10 +28,35 @@ class _Group(click.Group):
         except UserError as e:
             click.echo(f"error: {e}", err=True)
             sys.exit(e.exit_code)
+        except OSError as e:  # a read or write no site turned into a UserError: 2 or 3
+            from .fileio import os_error
+
+            err = os_error(e)
+            click.echo(f"error: {err}", err=True)
+            sys.exit(err.exit_code)
+
+
+class _FiniteFloat(click.FloatRange):
+    """A FloatRange that refuses NaN and inf (click's own lets NaN pass every bound)."""
+
+    def convert(self, value, param, ctx):
+        v = super().convert(value, param, ctx)
+        if not math.isfinite(v):
+            self.fail(f"{v!r} is not a finite number.", param, ctx)
+        return v
+
+
+def _nonempty_path(ctx, param, value):
+    """Refuse an empty path option: it would silently mean the default folder."""
+    if value is not None and not str(value).strip():
+        raise click.BadParameter("the path is empty; name a path or leave the option out",
+                                 ctx, param)
+    return value
 
 
 def _default_results() -> Path:
-    found = sorted(Path("results").glob("*/manifest.json"), key=lambda p: p.stat().st_mtime)
+    found = sorted((p for p in Path("results").glob("*/manifest.json") if p.is_file()),
+                   key=lambda p: p.stat().st_mtime)
     if not found:
         raise UserError("no results folder given and none found under results/; "
                         "run `sphconv run CONFIG` first or name the folder")
@@ -49,10 +79,12 @@ def main():
 @main.command()
 @click.argument("config", type=click.Path(dir_okay=False))
 @click.option("--out", "out", type=click.Path(file_okay=False), default=None,
+              callback=_nonempty_path,
               help="Results folder (default: the study's `out`, else results/<study name>).")
 @click.option("--force", is_flag=True, help="Recompute every case, ignoring the cache.")
 @click.option("--dry-run", is_flag=True, help="List the cases and which would run; compute nothing.")
-@click.option("--quiet", "-q", is_flag=True, help="Print only warnings, errors and the summary.")
+@click.option("--quiet", "-q", is_flag=True,
+              help="Print nothing but errors (no progress, notes, warnings or summary).")
 @click.option("--particles", default=None, metavar="SELECT",
               help="Also write per-particle values for the cases matching SELECT: 'all' or "
                    "key=value pairs, e.g. 'method=rk2,eta=3,dx=0.025'.")
@@ -62,8 +94,9 @@ def main():
               help="Run even when the memory estimate exceeds half of the available memory.")
 @click.option("--max-levels", type=click.IntRange(min=1), default=None,
               help="Keep only the N coarsest dx levels of every scene (a reduced run).")
-@click.option("--budget", type=click.FloatRange(min=0.0), default=None,
-              help="Override every scene's timing budget in seconds (0: the minimum repeats).")
+@click.option("--budget", type=_FiniteFloat(min=0.0, max=MAX_BUDGET_S), default=None,
+              help="Override every scene's timing budget in seconds (0: the quickest timing, the "
+                   "minimum repeats of one call each, uncalibrated; for smoke runs).")
 @click.option("--executor", type=click.Choice(["inprocess", "processes", "dask"]), default=None,
               help="Where cases run: in this process (default), a local pool of worker "
               "processes, or a dask cluster (pip install 'sphconv[dask]'); the study's [run] "
@@ -72,16 +105,16 @@ def main():
               help="Dask scheduler address, e.g. tcp://HOST:8786, or the JSON file of `dask "
                    "scheduler --scheduler-file` (default: start a local cluster of --jobs worker "
                    "processes).")
-@click.option("--jobs", "-j", type=click.IntRange(min=1), default=None,
+@click.option("--jobs", "-j", type=click.IntRange(min=1, max=MAX_WORKERS), default=None,
               help="Worker processes for --executor processes, or for the local dask cluster "
                    "(default: one per core).")
-@click.option("--threads-per-worker", type=click.IntRange(min=1), default=None,
+@click.option("--threads-per-worker", type=click.IntRange(min=1, max=MAX_WORKERS), default=None,
               help="Numba threads per case on a worker (default: the host's cores divided by the "
                    "cases it runs at once, at least 1).")
 @click.option("--exclusive-timing/--shared-timing", default=None,
               help="Run one case per worker at a time (dask: workers need --resources timing=1; "
                    "processes: single-threaded workers, one per core).")
-@click.option("--retries", type=click.IntRange(min=0), default=None,
+@click.option("--retries", type=click.IntRange(min=0, max=MAX_RETRIES), default=None,
               help="Times a case whose worker was lost (or whose task raised) is run again before "
                    "it is recorded as failed (default 1).")
 def run(config, out, force, dry_run, quiet, particles, threads, allow_large, max_levels, budget,
@@ -106,31 +139,46 @@ def run(config, out, force, dry_run, quiet, particles, threads, allow_large, max
     study = reduced(load_study(config), max_levels=max_levels, budget_s=budget)
     conds = parse_particles_filter(particles)
     root = Path(out or study.out or Path("results") / study.name)
+    if max_levels is not None:  # never shrink the tables of a fuller run silently
+        from .run_options import refuse_shrinking
+
+        refuse_shrinking(study, root, max_levels)
     _set_threads(threads)
-    echo = (lambda *a, **k: None) if quiet else click.echo
     kind, opts = _executor_options(study, executor=executor, scheduler=scheduler, jobs=jobs,
                                    threads_per_worker=threads_per_worker,
                                    exclusive_timing=exclusive_timing, retries=retries)
-    executor = make_executor(kind, echo=lambda m: click.echo(m, err=True), **opts)
+    executor = make_executor(kind, echo=_stderr(quiet), **opts)
     store = Store(root)
-    if dry_run:  # list the cases and which would run; compute nothing
+    if dry_run:  # list the cases and which would run (the requested output: stdout)
         run_study(study, store, dry_run=True, force=force, particles=conds, echo=click.echo)
         return
     summary = _run_locked(study, store, quiet, force=force, particles=conds,
                           allow_large=allow_large, executor=executor)
-    _report(summary, root, quiet, echo)
+    _report(summary, root, quiet)
+
+
+def _stderr(quiet):
+    """Where notes, warnings and progress go: stderr, or nowhere with --quiet."""
+    return (lambda *a, **k: None) if quiet else (lambda m: click.echo(m, err=True))
 
 
 def _run_locked(study, store, quiet, **options):
-    """``run_study`` holding the results folder's lock, with a progress display."""
+    """``run_study`` holding the results folder's lock, with a progress display and the
+    compile notes on stderr (none with --quiet)."""
+    from . import compilenote
+    from .progress import Progress
     from .runner import run_study
 
     with store:
-        progress, finish = _progress(quiet)
+        progress = None if quiet else Progress()
+        echo = progress.note if progress is not None else _stderr(quiet)
+        compilenote.set_notifier(None if quiet else echo)
         try:
-            return run_study(study, store, echo=click.echo, progress=progress, **options)
+            return run_study(study, store, echo=echo, progress=progress, **options)
         finally:
-            finish()
+            compilenote.set_notifier(None)
+            if progress is not None:
+                progress.finish()
 
 
 def _set_threads(threads):
@@ -155,44 +203,18 @@ def _executor_options(study, **given):
     return kind, opts
 
 
-def _report(summary, root, quiet, echo):
-    """Print the summary of a run and exit with its code (see the module docstring)."""
-    echo(f"{summary.n_cases} cases: {summary.n_run} computed, {summary.n_cached} from cache, "
-         f"{summary.n_failed} failed -> {root}")
-    if quiet:
-        click.echo(f"{summary.n_cases} cases, {summary.n_failed} failed -> {root}")
+def _report(summary, root, quiet):
+    """Print the summary of a run (stdout; nothing with --quiet) and exit with its code
+    (see the module docstring); a failure is reported on stderr even with --quiet."""
+    if not quiet:
+        click.echo(f"{summary.n_cases} cases: {summary.n_run} computed, {summary.n_cached} "
+                   f"from cache, {summary.n_failed} failed -> {root}")
     if summary.interrupted:
         sys.exit(EXIT_INTERRUPTED)
     if summary.n_failed:
         click.echo(f"{summary.n_failed} case(s) failed; see the status and message columns "
                    f"of {root / 'cases.csv'}", err=True)
         sys.exit(EXIT_FAILED)
-
-
-def _progress(quiet):
-    """A click progress bar on a terminal, plain lines otherwise, nothing with --quiet."""
-    if quiet:
-        return None, lambda: None
-    state = {"bar": None, "done": 0}
-    tty = sys.stdout.isatty()
-
-    def update(done, total, label):
-        if tty:
-            if state["bar"] is None:
-                state["bar"] = click.progressbar(length=total, label="cases", show_pos=True,
-                                                 item_show_func=lambda _: label)
-                state["bar"].__enter__()
-            state["bar"].label = label
-            state["bar"].update(done - state["done"])
-        elif done == total or done % max(1, total // 20) == 0:
-            click.echo(f"[{done}/{total}] {label}")
-        state["done"] = done
-
-    def finish():
-        if state["bar"] is not None:
-            state["bar"].__exit__(None, None, None)
-
-    return update, finish
 
 
 @main.command("list")
@@ -239,7 +261,8 @@ def info():
 
 
 @main.command()
-@click.argument("results_dir", required=False, type=click.Path(file_okay=False))
+@click.argument("results_dir", required=False, type=click.Path(file_okay=False),
+                callback=_nonempty_path)
 @click.option("--format", "formats", multiple=True, type=click.Choice(["png", "pdf", "svg"]),
               default=("png", "pdf"), show_default=True, help="Figure formats (repeatable).")
 def plot(results_dir, formats):
@@ -261,10 +284,12 @@ def plot(results_dir, formats):
 
 
 @main.command()
-@click.argument("results_dir", required=False, type=click.Path(file_okay=False))
+@click.argument("results_dir", required=False, type=click.Path(file_okay=False),
+                callback=_nonempty_path)
 @click.option("--exclude", multiple=True, metavar="ID",
               help="Leave out the claim with this id (repeatable), e.g. for a reduced run.")
 @click.option("--report", type=click.Path(dir_okay=False), default=None,
+              callback=_nonempty_path,
               help="Also write the reproduction report (Markdown) to this file.")
 def check(results_dir, exclude, report):
     """Check the claims (expectations) of the study against its tables; exit 1 if one fails.
@@ -292,7 +317,8 @@ def check(results_dir, exclude, report):
 
 
 @main.command()
-@click.argument("results_dir", required=False, type=click.Path(file_okay=False))
+@click.argument("results_dir", required=False, type=click.Path(file_okay=False),
+                callback=_nonempty_path)
 def matrix(results_dir):
     """Print the stability matrix (scene x method: worst status) and write stability.md.
 

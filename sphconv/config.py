@@ -7,6 +7,14 @@ names the file, the key path (e.g. ``scenes[1].eta[2]``), what was given and wha
 is allowed, with the closest valid name suggested; TOML syntax errors give the
 line and column.  Nothing is computed here: ``study.expand`` turns scenes into cases.
 
+Every size a study asks for is bounded before anything is built or expanded: the
+file's length, the dx levels and the intervals of each spacing, the support radius,
+the swept layout parameters and the number of cases (sphconv.sizes, against the caps
+of sphconv.limits); so any file gives a ``Study`` that expands within
+``limits.MAX_ROWS`` cases, or a ``ConfigError`` at once (tests/test_config_fuzz.py).
+Each setting is checked by sphconv.scene_settings; a setting of ``[defaults]`` is
+checked even where every scene overrides it.
+
 File layout (the README's configuration reference explains every key)::
 
     [study]            name, description, out
@@ -20,7 +28,6 @@ from __future__ import annotations
 
 import hashlib
 import itertools
-import re
 import sys
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -32,27 +39,17 @@ else:  # pragma: no cover
 
 from .claims import validate_expectation
 from .errors import ConfigError
-from .figures import validate_figures
-from .fields import FIELDS, FieldSpec, make_field
+from . import scene_settings as setting
+from .fields import FieldSpec
 from .kernels import KERNELS
-from .methods import METHODS
-from .particles import LAYOUTS, layout_param_defaults, n_intervals
-from .policy import POLICIES, check_policy
-from .validate import boolean, check_keys, choice, fail, integer, listed, number, pair, string
+from .limits import (MAX_BUDGET_S, MAX_REPEATS, MAX_RETRIES, MAX_ROWS, MAX_STUDY_BYTES,
+                     MAX_WORKERS)
+from .particles import LAYOUTS, layout_param_defaults
+from .sizes import check_product, check_support, dx_levels, scene_rows
+from .timing import Timing
+from .validate import boolean, check_keys, choice, fail, integer, number, string
 
 __all__ = ["Study", "Scene", "Timing", "load_study", "parse_study", "reduced", "SCENE_KEYS"]
-
-_NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
-
-
-@dataclass(frozen=True)
-class Timing:
-    """How the gradient evaluation of a case is timed (the compiling call excluded)."""
-
-    budget_s: float = 0.2      # stop repeating once this much time has been spent
-    min_repeats: int = 3
-    max_repeats: int = 50
-
 
 @dataclass(frozen=True)
 class Scene:
@@ -116,73 +113,19 @@ _BUILTIN_DEFAULTS = {
 }
 
 
-def _functions(key, v):
-    out = []
-    for i, item in enumerate(listed(v, key)):
-        k = f"{key}[{i}]"
-        if isinstance(item, str):
-            name, params = item, {}
-        elif isinstance(item, dict):
-            if "name" not in item:
-                fail(k, f"a function table needs a 'name'; allowed names: {', '.join(FIELDS)}")
-            params = dict(item)
-            name = params.pop("name")
-        else:
-            fail(k, f"expected a function name or table; got {item!r}")
-        choice(name, f"{k}.name" if isinstance(item, dict) else k, FIELDS, "function")
-        try:
-            out.append(make_field(name, **params))
-        except ValueError as e:
-            fail(k, str(e))
-    return tuple(out)
-
-
-def _dx_levels(key, v, domain):
-    if isinstance(v, dict):
-        check_keys(v, key, ("start", "ratio", "levels"))
-        for req in ("start", "levels"):
-            if req not in v:
-                fail(key, f"a dx refinement rule needs '{req}' (keys: start, ratio, levels)")
-        start = number(v["start"], f"{key}.start", positive=True)
-        ratio = number(v.get("ratio", 0.5), f"{key}.ratio", positive=True, hi=1.0, hi_open=True)
-        levels = integer(v["levels"], f"{key}.levels", lo=1)
-        values = [start * ratio ** k for k in range(levels)]
-        keys = [f"{key} (level {k})" for k in range(levels)]
-    else:
-        values = [number(d, f"{key}[{i}]", positive=True) for i, d in enumerate(listed(v, key))]
-        keys = [f"{key}[{i}]" for i in range(len(values))]
-    a, b = domain
-    for k, d in zip(keys, values):
-        if d > b - a:
-            fail(k, f"dx = {d!r} is larger than the domain length {b - a!r}")
-        try:
-            n_intervals(a, b, d)
-        except ValueError as e:
-            fail(k, str(e))
-    return tuple(values)
-
-
-def _eta(key, v, methods):
-    if isinstance(v, dict):
-        check_keys(v, key, methods)
-        missing = [m for m in methods if m not in v]
-        if missing:
-            fail(key, f"per-method eta lists no values for {', '.join(missing)}")
-        return {m: tuple(number(e, f"{key}.{m}[{i}]", positive=True)
-                         for i, e in enumerate(listed(v[m], f"{key}.{m}"))) for m in methods}
-    values = tuple(number(e, f"{key}[{i}]", positive=True) for i, e in enumerate(listed(v, key)))
-    return {m: values for m in methods}
-
-
 def _timing(key, v):
-    check_keys(v, key, ("budget_s", "min_repeats", "max_repeats"))
+    check_keys(v, key, ("budget_s", "min_repeats", "max_repeats", "min_sample_s", "warmup"))
     t = Timing()
-    budget = number(v.get("budget_s", t.budget_s), f"{key}.budget_s", lo=0.0)
-    lo = integer(v.get("min_repeats", t.min_repeats), f"{key}.min_repeats", lo=1)
-    hi = integer(v.get("max_repeats", t.max_repeats), f"{key}.max_repeats", lo=1)
+    budget = number(v.get("budget_s", t.budget_s), f"{key}.budget_s", lo=0.0, hi=MAX_BUDGET_S)
+    cap = {"hi": MAX_REPEATS, "why": " (sphconv.limits.MAX_REPEATS)"}
+    lo = integer(v.get("min_repeats", t.min_repeats), f"{key}.min_repeats", lo=1, **cap)
+    hi = integer(v.get("max_repeats", t.max_repeats), f"{key}.max_repeats", lo=1, **cap)
     if hi < lo:
         fail(f"{key}.max_repeats", f"must be >= min_repeats ({lo}); got {hi}")
-    return Timing(budget, lo, hi)
+    sample = number(v.get("min_sample_s", t.min_sample_s), f"{key}.min_sample_s", lo=0.0,
+                    hi=MAX_BUDGET_S)
+    warmup = integer(v.get("warmup", t.warmup), f"{key}.warmup", lo=0, **cap)
+    return Timing(budget, lo, hi, sample, warmup)
 
 
 def _layout_params(k, layout, merged) -> tuple[str, ...]:
@@ -192,22 +135,30 @@ def _layout_params(k, layout, merged) -> tuple[str, ...]:
     other layouts' parameters are ignored, as [defaults] may set them for every scene."""
     lists = []
     for p in layout.params:
-        v, key = merged[p.name], k(p.name)
-        if isinstance(v, list) and not p.sweep:
-            fail(key, f"{p.name} takes one value (it is not swept); got {v!r}")
-        if isinstance(v, list) and not v:
-            fail(key, "must not be empty")
-        items = [(f"{key}[{j}]", x) for j, x in enumerate(v)] if isinstance(v, list) else [(key, v)]
-        checked = []
-        for item_key, x in items:
-            try:
-                checked.append(p.check(x))
-            except ValueError as e:
-                fail(item_key, str(e))
-        lists.append(checked)
+        lists.append(setting.param_values(p, merged[p.name], k(p.name)))
+    check_product(k("layout"), {p.name: len(c) for p, c in zip(layout.params, lists)},
+                  "layout parameter sets")
     names = [p.name for p in layout.params]
     return tuple(layout.params_json(**dict(zip(names, combo)))
                  for combo in itertools.product(*lists))
+
+
+def _check_defaults(defaults: dict) -> None:
+    """Check, at ``defaults.<key>``, every [defaults] setting that needs no scene to be
+    checked: a default that every scene overrides is never used, but a typo in it is
+    still an error.  (eta, dx and singular depend on the scene: checked where used.)"""
+    params = {p.name: p for lay in LAYOUTS.values() for p in lay.params}
+    checks = {"timing": lambda v, key: _timing(key, v), "functions": setting.functions,
+              "figures": setting.figures, "kernel": setting.kernels, "methods": setting.methods,
+              "domain": setting.domain, "seeds": setting.seeds,
+              "layout": lambda v, key: choice(v, key, LAYOUTS, "layout"),
+              "volumes": setting.volumes, "kappa": setting.positive,
+              "cond_limit": setting.positive,
+              **{name: (lambda p: lambda v, key: setting.param_values(p, v, key))(p)
+                 for name, p in params.items()}}
+    for name, v in defaults.items():
+        if name in checks:
+            checks[name](v, f"defaults.{name}")
 
 
 def _merged(key, raw, defaults):
@@ -224,51 +175,12 @@ def _merged(key, raw, defaults):
     return merged, k
 
 
-def _name(v, key, what):
-    name = string(v, key)
-    if not _NAME_RE.match(name):
-        fail(key, f"{what} names may hold letters, digits, '_', '-', '.'; got {name!r}")
-    return name
-
-
-def _domain(v, key):
-    a, b = pair(v, key, form="[a, b]")
-    if not b > a:
-        fail(key, f"the domain [{a!r}, {b!r}] is empty or reversed; need a < b")
-    return a, b
-
-
-def _methods(v, key):
-    methods = tuple(choice(m, f"{key}[{j}]", METHODS, "method") for j, m in enumerate(listed(v, key)))
-    if len(set(methods)) != len(methods):
-        fail(key, f"lists a method twice: {list(methods)}")
-    return methods
-
-
-def _singular(v, key, methods):
-    """The singular policy, which every method of the scene must allow."""
-    singular = choice(v, key, POLICIES, "singular policy")
-    for m in methods:
-        why = check_policy(singular, m)
-        if why:
-            fail(key, why + "; use singular = \"fallback\" or \"nan\" for it")
-    return singular
-
-
-def _kernels(v, key):
-    return tuple(choice(kn, f"{key}[{j}]" if isinstance(v, list) else key, KERNELS, "kernel")
-                 for j, kn in enumerate(listed(v, key)))
-
-
 def _figures_and_claims(key, k, raw, merged):
     """The scene's figure entries and expectations, normalised."""
-    figures = merged["figures"]
     expect = raw.get("expect", [])
     if not isinstance(expect, list):
         fail(f"{key}.expect", "expected a list of tables ([[scenes.expect]])")
-    # figures = [] (a scene that only holds claims) draws nothing
-    figs = () if figures == [] else tuple(validate_figures(listed(figures, k("figures")),
-                                                           k("figures")))
+    figs = setting.figures(merged["figures"], k("figures"))
     exps = tuple(validate_expectation(e, f"{key}.expect[{j}]") for j, e in enumerate(expect))
     return figs, exps
 
@@ -276,32 +188,32 @@ def _figures_and_claims(key, k, raw, merged):
 def _scene(i, raw, defaults):
     key = f"scenes[{i}]"
     merged, k = _merged(key, raw, defaults)
-    name = _name(merged["name"], k("name"), "scene")
-    a, b = _domain(merged["domain"], k("domain"))
-    methods = _methods(merged["methods"], k("methods"))
-    kernels = _kernels(merged["kernel"], k("kernel"))
+    name = setting.name(merged["name"], k("name"), "scene")
+    a, b = setting.domain(merged["domain"], k("domain"))
+    methods = setting.methods(merged["methods"], k("methods"))
+    kernels = setting.kernels(merged["kernel"], k("kernel"))
     layout = choice(merged["layout"], k("layout"), LAYOUTS, "layout")
-    seeds = tuple(integer(s, f"{k('seeds')}[{j}]", lo=0)
-                  for j, s in enumerate(listed(merged["seeds"], k("seeds"))))
-    kappa = merged.get("kappa")
-    if kappa is not None:
-        kappa = number(kappa, k("kappa"), positive=True)
-    volumes = merged.get("volumes")
-    if volumes is not None:
-        volumes = choice(volumes, k("volumes"), ("uniform", "voronoi"), "volume rule")
-    singular = _singular(merged["singular"], k("singular"), methods)
+    seeds = setting.seeds(merged["seeds"], k("seeds"))
+    kappa = setting.positive(merged.get("kappa"), k("kappa"))
+    volumes = setting.volumes(merged.get("volumes"), k("volumes"))
+    singular = setting.singular(merged["singular"], k("singular"), methods)
     figs, exps = _figures_and_claims(key, k, raw, merged)
+    eta = setting.eta(merged["eta"], k("eta"), methods)
+    layout_params = _layout_params(k, LAYOUTS[layout], merged)
+    dx = dx_levels(k("dx"), merged["dx"], (a, b), LAYOUTS[layout], layout_params)
+    check_support(k("eta"), merged["eta"], eta, dx,
+                  [KERNELS[kn].kappa if kappa is None else kappa for kn in kernels])
     return Scene(
         name=name,
         title=string(merged.get("title", name), k("title")),
         description=string(merged.get("description", ""), k("description")),
-        functions=_functions(k("functions"), merged["functions"]),
+        functions=setting.functions(merged["functions"], k("functions")),
         methods=methods,
-        eta=_eta(k("eta"), merged["eta"], methods),
-        dx=_dx_levels(k("dx"), merged["dx"], (a, b)),
+        eta=eta,
+        dx=dx,
         domain=(a, b),
         layout=layout,
-        layout_params=_layout_params(k, LAYOUTS[layout], merged),
+        layout_params=layout_params,
         singular=singular,
         seeds=seeds if LAYOUTS[layout].seeded else (0,),
         kernels=kernels,
@@ -335,10 +247,19 @@ def parse_study(text: str, path: str = "<string>") -> Study:
         ``"<path>: <key path>: <what is wrong>"``; for a TOML syntax error, the line
         and column.
     """
+    if not isinstance(text, str):
+        raise ConfigError(f"expected the TOML text as a string; got {type(text).__name__}",
+                          path=path)
+    if len(text) > MAX_STUDY_BYTES:
+        raise ConfigError(f"the study is {len(text):,} characters long, more than the "
+                          f"{MAX_STUDY_BYTES:,} allowed (sphconv.limits.MAX_STUDY_BYTES)",
+                          path=path)
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise ConfigError(f"TOML syntax error: {e}", path=path) from None
+    except RecursionError:
+        raise ConfigError("TOML nested too deeply to read", path=path) from None
     try:
         return _study(data, text, str(path))
     except ConfigError as e:  # the validators name the key; add the file
@@ -353,23 +274,31 @@ def _study(data: dict, text: str, path: str) -> Study:
     check_keys(st, "study", ("name", "description", "out"))
     if "name" not in st:
         fail("study", "missing required key 'name'")
-    name = _name(st["name"], "study.name", "study")
-    defaults = check_keys(data.get("defaults", {}), "defaults", _DEFAULTABLE)
+    name = setting.name(st["name"], "study.name", "study")
+    per_scene = {k: " (it is set per scene)" for k in SCENE_KEYS if k not in _DEFAULTABLE}
+    defaults = check_keys(data.get("defaults", {}), "defaults", _DEFAULTABLE, hints=per_scene)
+    _check_defaults(defaults)
     scenes_raw = data.get("scenes")
-    if not scenes_raw:
+    if scenes_raw is None or scenes_raw == []:
         fail("scenes", "no [[scenes]] given; a study needs at least one scene")
     if not isinstance(scenes_raw, list):
-        fail("scenes", "expected a list of tables ([[scenes]])")
-    scenes = tuple(_scene(i, s, defaults) for i, s in enumerate(scenes_raw))
+        fail("scenes", f"expected a list of tables ([[scenes]]); got {scenes_raw!r:.80}")
+    scenes, rows = [], 0
+    for i, raw in enumerate(scenes_raw):
+        scenes.append(_scene(i, raw, defaults))
+        rows += check_product(f"scenes[{i}]", scene_rows(scenes[-1]))
+        if rows > MAX_ROWS:
+            fail(f"scenes[{i}]", f"brings the study to {rows:,} cases, more than the "
+                                 f"{MAX_ROWS:,} allowed (sphconv.limits.MAX_ROWS)")
     names = [s.name for s in scenes]
     for i, n in enumerate(names):
         if n in names[:i]:
             fail(f"scenes[{i}].name", f"scene name {n!r} is used twice")
     out = st.get("out")
     if out is not None:
-        string(out, "study.out")
+        string(out, "study.out", nonempty=True)
     return Study(name=name, description=string(st.get("description", ""), "study.description"),
-                 out=out, path=path, text=text, scenes=scenes,
+                 out=out, path=path, text=text, scenes=tuple(scenes),
                  run=_run_table(data.get("run", {})))
 
 
@@ -386,9 +315,11 @@ def _run_table(raw):
         out["scheduler"] = string(raw["scheduler"], "run.scheduler")
     for k in ("jobs", "threads_per_worker"):
         if k in raw:
-            out[k] = integer(raw[k], f"run.{k}", lo=1)
+            out[k] = integer(raw[k], f"run.{k}", lo=1, hi=MAX_WORKERS,
+                             why=" (sphconv.limits.MAX_WORKERS)")
     if "retries" in raw:
-        out["retries"] = integer(raw["retries"], "run.retries", lo=0)
+        out["retries"] = integer(raw["retries"], "run.retries", lo=0, hi=MAX_RETRIES,
+                                 why=" (sphconv.limits.MAX_RETRIES)")
     if "exclusive_timing" in raw:
         out["exclusive_timing"] = boolean(raw["exclusive_timing"], "run.exclusive_timing")
     return out
@@ -404,7 +335,8 @@ def reduced(study: Study, max_levels: int | None = None, budget_s: float | None 
     max_levels : int, optional
         Keep only the ``max_levels`` coarsest dx of each scene.
     budget_s : float, optional
-        Another timing budget for every scene.
+        Another timing budget for every scene; 0 is the quickest timing: the minimum
+        repeats of one call each, no calibration (``sphconv.timing``), for smoke runs.
 
     Returns
     -------
@@ -417,7 +349,8 @@ def reduced(study: Study, max_levels: int | None = None, budget_s: float | None 
     scenes = []
     for s in study.scenes:
         dx = tuple(sorted(s.dx, reverse=True)[:max_levels]) if max_levels else s.dx
-        timing = s.timing if budget_s is None else replace(s.timing, budget_s=budget_s)
+        timing = s.timing if budget_s is None else replace(
+            s.timing, budget_s=budget_s, **({"min_sample_s": 0.0} if budget_s == 0 else {}))
         scenes.append(replace(s, dx=dx, timing=timing))
     note = f"# reduced run: max_levels={max_levels}, budget_s={budget_s}\n"
     return replace(study, scenes=tuple(scenes), text=note + study.text)
@@ -444,6 +377,10 @@ def load_study(path) -> Study:
     """
     p = Path(path)
     try:
+        if p.is_file() and p.stat().st_size > MAX_STUDY_BYTES:
+            raise ConfigError(f"the file is {p.stat().st_size:,} bytes, more than the "
+                              f"{MAX_STUDY_BYTES:,} a study may have (sphconv.limits."
+                              "MAX_STUDY_BYTES)", path=str(path))
         text = p.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise ConfigError("no such file", path=str(path)) from None

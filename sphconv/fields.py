@@ -55,6 +55,7 @@ library on x86-64 CPUs with FMA and AVX2 (most made since 2015, every AVX-512 CP
 """
 from __future__ import annotations
 
+import functools
 import json
 import math
 from dataclasses import dataclass, field
@@ -62,10 +63,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ._jit import jit
+from .limits import MAX_DEGREE
 from .machine import numba_svml
 from .util import did_you_mean, lookup
 
-__all__ = ["Field", "FieldSpec", "FIELDS", "make_field"]
+__all__ = ["Field", "FieldSpec", "FIELDS", "make_field", "check_field_param"]
 
 #: True when Numba vectorises loops of math functions with Intel SVML (its ``_ha``
 #: variants with fastmath off), which are not libm; ``_libm`` then runs its loop in
@@ -156,18 +158,49 @@ def _tanh(x, c, width, scale, offset):
 
 @dataclass(frozen=True)
 class Field:
+    """A registry entry: ``evaluate(x, **params) -> (f, dfdx)`` and the parameters it
+    takes with their defaults.
+
+    ``evaluate`` is the function given, wrapped so that its parameters are checked as
+    :func:`make_field` checks them (a missing one takes its default; an unknown or bad
+    one is a ValueError naming it and the function).  ``x`` is passed on unchecked (the
+    products of ``power`` and ``poly`` take complex ``x``, for the complex-step test);
+    ``FieldSpec.__call__`` is the checked way to evaluate a field.
+    """
+
     name: str
     evaluate: object
     params: dict
     formula: str
 
+    def __post_init__(self):
+        raw = self.evaluate
+
+        @functools.wraps(raw)
+        def evaluate(x, **params):
+            return raw(x, **_checked_params(self.name, params))
+
+        object.__setattr__(self, "evaluate", evaluate)
+
 
 @dataclass(frozen=True)
 class FieldSpec:
-    """A field with its parameters fixed; ``label`` names it in tables."""
+    """A field with its parameters fixed; ``label`` names it in tables.
+
+    Made by :func:`make_field`; made directly, ``name`` must be a registered function
+    and ``params`` may hold only its parameters (ValueError otherwise).  Calling it
+    evaluates the field at ``x``: an array of real numbers, finite, any shape (ValueError
+    naming ``x`` otherwise: a complex ``x`` is refused, not cast).
+    """
 
     name: str
     params: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        spec = lookup(FIELDS, self.name, "function")
+        for key in self.params:
+            if key not in spec.params:
+                raise ValueError(_unknown_param(self.name, key))
 
     @property
     def label(self) -> str:
@@ -185,7 +218,19 @@ class FieldSpec:
         return json.dumps(self.params, sort_keys=True)
 
     def __call__(self, x):
-        return FIELDS[self.name].evaluate(np.asarray(x, dtype=np.float64), **self.params)
+        return FIELDS[self.name].evaluate(_real_array(x), **self.params)
+
+
+def _real_array(x) -> np.ndarray:
+    """``x`` as float64 if it holds finite real numbers; ValueError naming ``x`` otherwise."""
+    arr = np.asarray(x)
+    if arr.dtype.kind not in "iuf":
+        raise ValueError(f"x must be an array of real numbers; got {x!r:.80} (dtype "
+                         f"{arr.dtype})")
+    arr = np.asarray(arr, dtype=np.float64)
+    if not np.all(np.isfinite(arr)):
+        raise ValueError("x must be finite; it holds NaN or inf")
+    return arr
 
 
 def _fmt(v):
@@ -215,33 +260,92 @@ FIELDS: dict[str, Field] = {
 def make_field(name: str, **params) -> FieldSpec:
     """Validate ``params`` against the registry and return a ``FieldSpec``.
 
-    ValueError messages name the parameter, the value given and what is allowed.
+    Parameters
+    ----------
+    name : str
+        A name of :data:`FIELDS` (``sphconv list`` prints them with their parameters).
+    **params
+        The function's parameters; a missing one takes its default.
+
+    Returns
+    -------
+    FieldSpec
+        With every parameter: numbers as float, ``p`` as int, ``coeffs`` as a list of
+        floats.
+
+    Raises
+    ------
+    ValueError
+        Naming the parameter, the value given and what is allowed (see
+        :func:`check_field_param`).
+    """
+    lookup(FIELDS, name, "function")
+    return FieldSpec(name, _checked_params(name, params))
+
+
+def _checked_params(name: str, params: dict) -> dict:
+    """Every parameter of the function ``name``, checked, a missing one its default."""
+    out = dict(FIELDS[name].params)
+    for key, value in params.items():
+        out[key] = check_field_param(name, key, value)
+    return out
+
+
+def _unknown_param(name, key) -> str:
+    allowed = FIELDS[name].params
+    return (f"unknown parameter {key!r} for function {name!r}{did_you_mean(key, allowed)}; "
+            f"allowed: {', '.join(allowed)}")
+
+
+def check_field_param(name: str, key: str, value):
+    """One parameter of the function ``name``, checked and normalised.
+
+    Parameters
+    ----------
+    name : str
+        A registered function.
+    key : str
+        The parameter.
+    value
+        What was given: a real number (not a bool, not complex), finite; ``p`` of
+        ``power`` a whole number in [0, :data:`sphconv.limits.MAX_DEGREE`]; ``width``
+        of ``tanh`` positive; ``coeffs`` of ``poly`` a non-empty list (or tuple or 1D
+        array) of at most ``MAX_DEGREE + 1`` finite real numbers.
+
+    Returns
+    -------
+    float, int or list of float
+
+    Raises
+    ------
+    ValueError
+        ``"parameter 'key' of 'name' must be ...; got ..."``, or "unknown parameter".
     """
     spec = lookup(FIELDS, name, "function")
-    out = dict(spec.params)
-    for key, value in params.items():
-        if key not in spec.params:
-            raise ValueError(f"unknown parameter {key!r} for function {name!r}"
-                             f"{did_you_mean(key, spec.params)}; allowed: {', '.join(spec.params)}")
-        default = spec.params[key]
-        if isinstance(default, list):
-            if not (isinstance(value, (list, tuple)) and value
-                    and all(_is_number(v) for v in value)):
-                raise ValueError(f"parameter {key!r} of {name!r} must be a non-empty list of "
-                                 f"finite numbers; got {value!r}")
-            value = [float(v) for v in value]
-        elif key == "p":
-            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
-                raise ValueError(f"parameter 'p' of 'power' must be a whole number >= 0; got {value!r}")
-        else:
-            if not _is_number(value):
-                raise ValueError(f"parameter {key!r} of {name!r} must be a finite number; got {value!r}")
-            value = float(value)
-            if key == "width" and not value > 0:
-                raise ValueError(f"parameter 'width' of 'tanh' must be positive; got {value!r}")
-        out[key] = value
-    return FieldSpec(name, out)
+    if key not in spec.params:
+        raise ValueError(_unknown_param(name, key))
+    where = f"parameter {key!r} of {name!r}"
+    if isinstance(spec.params[key], list):
+        items = list(value) if isinstance(value, (list, tuple, np.ndarray)) else None
+        if (not items or np.ndim(value) != 1 or len(items) > MAX_DEGREE + 1
+                or not all(_is_number(v) for v in items)):
+            raise ValueError(f"{where} must be a non-empty list of at most {MAX_DEGREE + 1} "
+                             f"finite real numbers; got {value!r:.80}")
+        return [float(v) for v in items]
+    if key == "p":
+        if (isinstance(value, bool) or not isinstance(value, (int, np.integer))
+                or not 0 <= value <= MAX_DEGREE):
+            raise ValueError(f"{where} must be a whole number in [0, {MAX_DEGREE}]; "
+                             f"got {value!r:.80}")
+        return int(value)
+    if not _is_number(value):
+        raise ValueError(f"{where} must be a finite real number; got {value!r:.80}")
+    value = float(value)
+    if key == "width" and not value > 0:
+        raise ValueError(f"{where} must be positive; got {value!r}")
+    return value
 
 
 def _is_number(v) -> bool:
-    return (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v))
+    return (isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
+            and math.isfinite(v))

@@ -5,7 +5,11 @@ Contract
 ``machine_info()`` returns the flat dict that every manifest records (``Store`` spreads
 it into manifest.json) and ``sphconv info`` prints; the readers below are its parts,
 public so that benchmarks/ records the same things the same way.  Each is cheap: the
-only subprocesses are the two git calls of ``git_info``; /proc/cpuinfo is read once.
+only subprocesses are the git calls of ``git_info``; /proc/cpuinfo is read once.
+
+The code's identity is the package's own (``sphconv_version``, and ``git_info`` only
+when the package's source directory is tracked by a git checkout); a study's cases
+are keyed by the hash of the sources themselves (``sphconv.study.code_version``).
 Nothing here raises on a machine that lacks a source: the value is then ``None``.
 
 What decides whether two machines give the same numbers (see ``sphconv.fields``):
@@ -28,7 +32,8 @@ import subprocess
 import sys
 from pathlib import Path
 
-__all__ = ["machine_info", "git_info", "cpu_model", "cpu_flags", "numpy_simd", "libc",
+__all__ = ["machine_info", "git_info", "source_checkout", "sphconv_version", "available_cores",
+           "available_memory", "cpu_model", "cpu_flags", "numpy_simd", "libc",
            "threading_layer", "numba_svml", "SIMD_FLAG_PREFIXES"]
 
 #: /proc/cpuinfo flags kept by ``cpu_flags``: those naming a vector or fused-multiply-add
@@ -37,24 +42,94 @@ __all__ = ["machine_info", "git_info", "cpu_model", "cpu_flags", "numpy_simd", "
 #: floating-point result.
 SIMD_FLAG_PREFIXES = ("sse", "ssse", "pni", "avx", "fma", "f16c", "amx", "asimd", "sve")
 
-_REPO = Path(__file__).resolve().parent.parent
+_PACKAGE = Path(__file__).resolve().parent
 
 
-def git_info(pathspec: str = ".") -> tuple[str | None, bool | None]:
-    """``(commit, dirty)`` of the repository holding sphconv.
+def _git(args, cwd) -> subprocess.CompletedProcess:
+    return subprocess.run(["git", *args], cwd=cwd, capture_output=True, text=True, timeout=10)
 
-    ``commit`` is the full hash of HEAD; ``dirty`` is True when ``git status`` lists a
-    change under ``pathspec`` (relative to the repository root: "." for all of it,
-    "sphconv" for the package only).  Both None where git or the repository is absent.
+
+def source_checkout() -> Path | None:
+    """The root of the git checkout that holds sphconv's own sources, or None.
+
+    Only a repository that *tracks* the package's files counts: a clone or an editable
+    install of sphconv.  A copy installed into site-packages, even inside somebody
+    else's git project (a virtual environment in their work tree), is not tracked by
+    that project, so it has no checkout and records no commit.
     """
     try:
-        commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=_REPO / "sphconv",
-                                capture_output=True, text=True, timeout=10).stdout.strip() or None
-        dirty = bool(subprocess.run(["git", "status", "--porcelain", "--", pathspec], cwd=_REPO,
-                                    capture_output=True, text=True, timeout=10).stdout.strip())
+        top = _git(["rev-parse", "--show-toplevel"], _PACKAGE)
+        if top.returncode != 0 or not top.stdout.strip():
+            return None
+        root = Path(top.stdout.strip()).resolve()
+        rel = (_PACKAGE / "__init__.py").relative_to(root).as_posix()
+        tracked = _git(["ls-files", "--error-unmatch", "--", rel], root)
+        return root if tracked.returncode == 0 else None
+    except (OSError, ValueError, subprocess.SubprocessError):
+        return None
+
+
+def git_info(pathspec: str | None = None) -> tuple[str | None, bool | None]:
+    """``(commit, dirty)`` of sphconv's own source checkout (``source_checkout``).
+
+    ``commit`` is the full hash of HEAD; ``dirty`` is True when ``git status`` lists a
+    change under ``pathspec`` (relative to the checkout's root; default: the package
+    directory, the code that computes).  Both None, meaning unknown, where sphconv is
+    not a git checkout (an installed copy) or git is absent: never False by default.
+    """
+    root = source_checkout()
+    if root is None:
+        return None, None
+    spec = pathspec if pathspec is not None else _PACKAGE.relative_to(root).as_posix()
+    try:
+        commit = _git(["rev-parse", "HEAD"], root).stdout.strip() or None
+        status = _git(["status", "--porcelain", "--", spec], root)
+        dirty = bool(status.stdout.strip()) if status.returncode == 0 else None
     except (OSError, subprocess.SubprocessError):
-        commit, dirty = None, None
+        return None, None
     return commit, dirty
+
+
+def sphconv_version() -> str:
+    """The version of the sphconv that is running: its distribution's metadata when it
+    was installed (pip), else the package's ``__version__``."""
+    from importlib import metadata
+
+    from . import __version__
+
+    try:
+        dist = metadata.distribution("sphconv")
+        files = dist.locate_file("sphconv/__init__.py")
+        if Path(files).resolve() == (_PACKAGE / "__init__.py"):
+            return dist.version
+    except (metadata.PackageNotFoundError, OSError, TypeError):
+        pass
+    return __version__
+
+
+def available_cores() -> int:
+    """Cores this process may run on (its CPU affinity, e.g. under SLURM or taskset),
+    at least 1; ``os.cpu_count()`` counts the machine's, which may be more."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):  # pragma: no cover - not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def available_memory() -> int | None:
+    """Bytes of memory available to a new allocation without swapping: ``MemAvailable``
+    of /proc/meminfo (free memory plus the page cache and buffers the kernel can drop),
+    else free pages; None where neither is known."""
+    try:
+        for line in Path("/proc/meminfo").read_text().splitlines():
+            if line.startswith("MemAvailable:"):
+                return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):  # pragma: no cover
+        return None
 
 
 @functools.lru_cache(maxsize=1)
@@ -127,7 +202,7 @@ def machine_info() -> dict:
     """Versions, git commit, machine, instruction sets and thread count (module docstring).
 
     Keys: sphconv_version, git_commit, git_dirty, python, numpy, numba, llvmlite, pandas,
-    pyarrow, cpu, cores, threads, threading_layer, host, platform, cpu_flags,
+    pyarrow, cpu, cores (this process's affinity), machine_cores, threads, threading_layer, host, platform, cpu_flags,
     numpy_simd_baseline, numpy_simd_dispatch, numpy_cpu_features, libc, numba_svml.
     """
     import llvmlite
@@ -136,11 +211,9 @@ def machine_info() -> dict:
     import pandas
     import pyarrow
 
-    from . import __version__
-
     commit, dirty = git_info()
     return {
-        "sphconv_version": __version__,
+        "sphconv_version": sphconv_version(),
         "git_commit": commit,
         "git_dirty": dirty,
         "python": sys.version.split()[0],
@@ -150,7 +223,8 @@ def machine_info() -> dict:
         "pandas": pandas.__version__,
         "pyarrow": pyarrow.__version__,
         "cpu": cpu_model(),
-        "cores": os.cpu_count(),
+        "cores": available_cores(),
+        "machine_cores": os.cpu_count(),
         "threads": numba.get_num_threads(),
         "threading_layer": threading_layer(),
         "host": socket.gethostname(),

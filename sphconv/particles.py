@@ -23,15 +23,18 @@ to b - a exactly.  The default is uniform on nodes and cells and voronoi otherwi
 Adding a layout
 ---------------
 A layout is one :class:`Layout` entry in :data:`LAYOUTS`: a function
-``build(a, b, n, dx, rng, **params) -> x`` and the :class:`LayoutParam` of each of its
-parameters (name, default, check, whether a list in a study file sweeps it).  That is
-all: the study files accept the parameter names as scene keys (config.py), the cases
+``build(a, b, n, dx, rng, **params) -> x``, the :class:`LayoutParam` of each of its
+parameters (name, default, check, whether a list in a study file sweeps it) and, if
+some ``n`` or parameters cannot be built (an overflow, too few intervals), a ``limit``
+that says so arithmetically, which the study reader calls before anything is built.
+That is all: the study files accept the parameter names as scene keys (config.py), the cases
 carry them in the ``layout_params`` column as canonical JSON (:meth:`Layout.params_json`),
 and the analysis, claims and figures group by that column.  A parameter name shared by
 two layouts is one scene key, so it must have the same default in both.
 """
 from __future__ import annotations
 
+import functools
 import json
 import math
 from dataclasses import dataclass, field
@@ -39,15 +42,69 @@ from typing import Callable
 
 import numpy as np
 
+from .limits import MAX_INTERVALS
 from .util import did_you_mean, lookup
 
 __all__ = ["LAYOUTS", "Layout", "LayoutParam", "get_layout", "make_particles",
-           "voronoi_volumes", "n_intervals", "layout_param_defaults", "describe_layout_params"]
+           "voronoi_volumes", "n_intervals", "SpacingTooFine", "layout_param_defaults",
+           "describe_layout_params"]
+
+_REAL = (int, float, np.integer, np.floating)
+
+
+class SpacingTooFine(ValueError):
+    """A spacing too fine for its domain: zero, below the float64 resolution at the
+    domain's ends, or more than :data:`sphconv.limits.MAX_INTERVALS` intervals."""
+
+
+def _finite(name: str, v) -> float:
+    """``v`` as a float if it is a finite real number (not a bool); ValueError naming
+    ``name`` otherwise."""
+    if isinstance(v, bool) or not isinstance(v, _REAL):
+        raise ValueError(f"{name} must be a real number; got {v!r}")
+    if not math.isfinite(v):
+        raise ValueError(f"{name} must be finite; got {v!r}")
+    return float(v)
 
 
 def n_intervals(a: float, b: float, dx: float) -> int:
-    """Number of intervals N = (b - a) / dx; it must be a whole number."""
-    ratio = (b - a) / dx
+    """Number of intervals N = (b - a) / dx; it must be a whole number.
+
+    Checked arithmetically, before anything is built: ``a``, ``b`` and ``dx`` finite
+    real numbers, ``a < b`` with ``b - a`` finite, ``0 < dx <= b - a``, N at most
+    :data:`sphconv.limits.MAX_INTERVALS`, ``dx`` at least two float64 spacings (ulp)
+    of the larger end (or particles would coincide), and ``(b - a) / dx`` within 1e-9
+    (relative) of a whole number.
+
+    Raises
+    ------
+    SpacingTooFine
+        A ValueError: dx is 0, below the resolution, or gives too many intervals.
+    ValueError
+        Naming the argument for every other failure above.
+    """
+    a, b, dx = _finite("a", a), _finite("b", b), _finite("dx", dx)
+    if not b > a:
+        raise ValueError(f"the domain [{a!r}, {b!r}] is empty or reversed; need a < b")
+    length = b - a
+    if not math.isfinite(length):
+        raise ValueError(f"the domain length b - a = {b!r} - {a!r} overflows float64; "
+                         "choose ends closer together")
+    if dx < 0:
+        raise ValueError(f"dx must be positive; got {dx!r}")
+    if dx == 0:
+        raise SpacingTooFine(f"dx must be positive; got {dx!r}")
+    if dx > length:
+        raise ValueError(f"dx = {dx!r} is larger than the domain length {length!r}")
+    ratio = length / dx
+    if not ratio <= MAX_INTERVALS:  # also inf, when length / dx overflows
+        raise SpacingTooFine(f"dx = {dx!r} gives (b - a) / dx = {ratio:.4g} intervals, more "
+                             f"than the {MAX_INTERVALS:,} allowed (sphconv.limits."
+                             "MAX_INTERVALS); choose a larger dx")
+    ulp = math.ulp(max(abs(a), abs(b)))
+    if dx < 2 * ulp:
+        raise SpacingTooFine(f"dx = {dx!r} is below the float64 resolution at the domain's "
+                             f"ends (2 ulp = {2 * ulp!r}): the particles would coincide")
     n = int(round(ratio))
     if n < 1 or abs(ratio - n) > 1e-9 * max(1.0, ratio):
         raise ValueError(
@@ -115,10 +172,15 @@ class LayoutParam:
 class Layout:
     """A registry entry: how to build the positions and what the layout takes.
 
-    ``build(a, b, n, dx, rng, **params) -> x`` gets every declared parameter, checked;
+    ``build(a, b, n, dx, rng, **params) -> x`` gets every declared parameter, checked
+    (the entry wraps the function given, so that a call with an undeclared or bad
+    parameter, or ``n`` beyond ``limit``, is a ValueError naming it and the layout);
     ``count(n, params)`` is the number of particles for ``n`` intervals; ``seeded``:
     the positions depend on the seed (a study runs every seed only for these);
-    ``uniform_volumes``: the default volumes are ``dx`` rather than Voronoi half-gaps.
+    ``uniform_volumes``: the default volumes are ``dx`` rather than Voronoi half-gaps;
+    ``limit(n, params)`` raises ValueError when the layout cannot be built on ``n``
+    intervals with ``params`` (checked arithmetically, before anything is built: the
+    study reader calls it for every dx of a scene through :meth:`check_size`).
     """
 
     name: str
@@ -128,6 +190,24 @@ class Layout:
     seeded: bool = False
     uniform_volumes: bool = False
     count: Callable[[int, dict], int] = field(default=lambda n, params: n + 1)
+    limit: Callable[[int, dict], None] | None = None
+
+    def __post_init__(self):
+        raw = self.build
+
+        @functools.wraps(raw)
+        def build(a, b, n, dx, rng, **params):
+            checked = self.check_params(params)
+            self.check_size(n, checked)
+            return raw(a, b, n, dx, rng, **checked)
+
+        object.__setattr__(self, "build", build)
+
+    def check_size(self, n: int, params: dict) -> None:
+        """ValueError when this layout cannot be built on ``n`` intervals with the checked
+        ``params`` (see ``limit``); nothing otherwise."""
+        if self.limit is not None:
+            self.limit(n, params)
 
     def check_params(self, params: dict) -> dict:
         """Every declared parameter, checked, in declaration order; a missing one takes
@@ -167,11 +247,15 @@ def _jittered(a, b, n, dx, rng, jitter, base):
     return x + shift
 
 
-def _graded(a, b, n, dx, rng, ratio):
+def _graded_limit(n, params):
+    ratio = params["ratio"]
     if n * math.log(max(ratio, 1.0 / ratio)) > 700.0:
         raise ValueError(f"graded ratio {ratio!r} over {n} intervals spans ratio**N = "
                          f"e^{n * math.log(max(ratio, 1 / ratio)):.0f}, beyond float64; "
                          "use a ratio closer to 1 or fewer intervals")
+
+
+def _graded(a, b, n, dx, rng, ratio):
     gaps = ratio ** np.arange(n, dtype=np.float64)
     edges = np.concatenate(([0.0], np.cumsum(gaps)))
     x = a + (b - a) * edges / edges[-1]
@@ -179,9 +263,12 @@ def _graded(a, b, n, dx, rng, ratio):
     return x
 
 
-def _pinched(a, b, n, dx, rng, gap):
+def _pinched_limit(n, params):
     if n < 3:
-        raise ValueError("a pinched layout needs at least 3 intervals")
+        raise ValueError(f"a pinched layout needs at least 3 intervals; dx gives {n}")
+
+
+def _pinched(a, b, n, dx, rng, gap):
     x = _nodes(a, b, n, dx, rng)
     m = n // 2
     x[m] = x[m + 1] - gap * dx
@@ -210,9 +297,11 @@ LAYOUTS: dict[str, Layout] = {lay.name: lay for lay in (
     Layout("jittered", _jittered, "nodes or cells moved by U(-jitter, jitter) dx",
            (_JITTER, _BASE), seeded=True,
            count=lambda n, params: n + (params["base"] == "nodes")),
-    Layout("graded", _graded, "intervals growing by a fixed ratio from a to b", (_RATIO,)),
+    Layout("graded", _graded, "intervals growing by a fixed ratio from a to b", (_RATIO,),
+           limit=_graded_limit),
     Layout("random", _random, "N + 1 sorted uniform positions", seeded=True),
-    Layout("pinched", _pinched, "nodes with two particles gap dx apart", (_GAP,)),
+    Layout("pinched", _pinched, "nodes with two particles gap dx apart", (_GAP,),
+           limit=_pinched_limit),
 )}
 
 
@@ -242,8 +331,43 @@ def describe_layout_params(text: str) -> str:
                      for k, v in params.items())
 
 
-def voronoi_volumes(x: np.ndarray, a: float, b: float) -> np.ndarray:
-    """Half-gap (Voronoi) volumes of sorted x, the end cells clipped to [a, b]."""
+def voronoi_volumes(x, a: float, b: float) -> np.ndarray:
+    """Half-gap (Voronoi) volumes of sorted positions, the end cells clipped to [a, b].
+
+    Parameters
+    ----------
+    x : array_like of real numbers, shape (n,)
+        Positions, finite, non-decreasing and inside [a, b], n >= 1.
+    a, b : float
+        The domain, finite, ``a < b``.
+
+    Returns
+    -------
+    ndarray of float64, shape (n,)
+        The volumes; they sum to ``b - a``.
+
+    Raises
+    ------
+    ValueError
+        Naming the argument and what is allowed.
+    """
+    a, b = _finite("a", a), _finite("b", b)
+    if not b > a:
+        raise ValueError(f"the domain [{a!r}, {b!r}] is empty or reversed; need a < b")
+    arr = np.asarray(x)
+    if arr.dtype.kind not in "iuf":
+        raise ValueError(f"x must be an array of real numbers; got dtype {arr.dtype}")
+    arr = np.asarray(arr, dtype=np.float64)
+    if arr.ndim != 1 or arr.size == 0:
+        raise ValueError(f"x must be a non-empty 1D array; got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError("x must be finite")
+    if np.any(np.diff(arr) < 0) or arr[0] < a or arr[-1] > b:
+        raise ValueError(f"x must be sorted and inside [a, b] = [{a!r}, {b!r}]")
+    return _voronoi(arr, a, b)
+
+
+def _voronoi(x, a, b):
     mid = 0.5 * (x[1:] + x[:-1])
     edges = np.concatenate(([a], mid, [b]))
     return np.diff(edges)
@@ -258,11 +382,12 @@ def make_particles(layout: str, a: float, b: float, dx: float, *, seed: int = 0,
     layout : str
         A name in :data:`LAYOUTS`.
     a, b : float
-        The domain, ``a < b``.
+        The domain, finite, ``a < b`` (``b - a`` finite).
     dx : float
-        Spacing; ``(b - a) / dx`` must be a whole number N.
+        Spacing; ``(b - a) / dx`` must be a whole number N, at most
+        :data:`sphconv.limits.MAX_INTERVALS` (see :func:`n_intervals`).
     seed : int, optional
-        Seed of the random layouts (ignored by the others).
+        Seed of the random layouts (ignored by the others), a whole number >= 0.
     volumes : {"uniform", "voronoi"}, optional
         Default: uniform on nodes and cells, voronoi otherwise.
     **params
@@ -273,29 +398,32 @@ def make_particles(layout: str, a: float, b: float, dx: float, *, seed: int = 0,
     -------
     x, volume : ndarray of float64, shape (n,)
         Positions, strictly increasing inside [a, b], and positive volumes.
+
+    Raises
+    ------
+    ValueError
+        Naming the argument and what is allowed; every argument is checked before
+        anything is built.
     """
     entry = get_layout(layout)
-    for name, v in (("a", a), ("b", b), ("dx", dx)):
-        if not math.isfinite(v):
-            raise ValueError(f"{name} must be finite; got {v!r}")
-    if not b > a:
-        raise ValueError(f"the domain [{a!r}, {b!r}] is empty or reversed; need a < b")
-    if not dx > 0:
-        raise ValueError(f"dx must be positive; got {dx!r}")
-    if dx > b - a:
-        raise ValueError(f"dx = {dx!r} is larger than the domain length {b - a!r}")
-    checked = entry.check_params(params)
     n = n_intervals(a, b, dx)
+    a, b, dx = float(a), float(b), float(dx)
+    checked = entry.check_params(params)
+    entry.check_size(n, checked)
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"seed must be a whole number >= 0; got {seed!r}")
+    if volumes is None:
+        volumes = "uniform" if entry.uniform_volumes else "voronoi"
+    rules = ("uniform", "voronoi")
+    if not isinstance(volumes, str) or volumes not in rules:
+        raise ValueError(f"volumes must be 'uniform' or 'voronoi' (or None: the layout's "
+                         f"default); got {volumes!r}{did_you_mean(volumes, rules)}")
     rng = np.random.default_rng(seed)
     x = np.ascontiguousarray(entry.build(a, b, n, dx, rng, **checked), dtype=np.float64)
     if np.any(np.diff(x) <= 0):
         raise ValueError(f"layout {layout!r} produced coincident or unsorted particles")
-    if volumes is None:
-        volumes = "uniform" if entry.uniform_volumes else "voronoi"
     if volumes == "uniform":
         vol = np.full(x.size, float(dx))
-    elif volumes == "voronoi":
-        vol = voronoi_volumes(x, a, b)
     else:
-        raise ValueError(f"volumes must be 'uniform' or 'voronoi'; got {volumes!r}")
+        vol = _voronoi(x, a, b)
     return x, vol

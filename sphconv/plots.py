@@ -10,17 +10,14 @@ matplotlib); this module registers the drawing of each kind in :data:`FIGURES`.
 
 Figure kinds (:data:`FIGURES`)
 ------------------------------
-* ``rmse_dx``   error against dx, log-log; a line per series (colour and marker per
-  method, line style per eta and other varying keys), the fitted slope and its 95%
-  interval in the legend, a reference slope triangle, filled markers inside the fit
-  window and hollow ones outside it (pre-asymptotic or round-off), singular,
-  non-finite and failed cases as red crosses on the bottom axis, cases whose
-  singular particles took the fallback policy with a black plus, and the round-off
-  floor as a dashed grey line for series that come within 100x of it.
-* ``rmse_time`` error against run time (work precision); the Pareto front as a black
-  dashed staircase with ringed points.
-* ``time_n``    run time against particle count, log-log, with the min-max spread of
-  the repeats as error bars and a grey O(N) reference.
+* ``rmse_dx``   error against dx, log-log, a line per series (colour and marker per
+  method, line style per eta and other keys), fitted slope and 95% interval in the
+  legend, a slope triangle, filled markers inside the fit window, hollow outside,
+  broken cases as red crosses on the bottom axis, fallback cases with a black plus,
+  the round-off floor dashed grey for series within 100x of it.
+* ``rmse_time`` error against run time (work precision), the Pareto front dashed.
+* ``time_n``    run time against N, min-max error bars, a grey O(N) reference.
+Unstable timings (``sphconv.timing``) are ringed by grey squares in both.
 
 Colours and markers come from a fixed map of method names
 (:data:`sphconv.figures.METHOD_STYLES`), so a method looks the same in every figure;
@@ -29,6 +26,7 @@ red is kept for failures.
 from __future__ import annotations
 
 import math
+import warnings
 from pathlib import Path
 
 import matplotlib
@@ -47,7 +45,8 @@ from .figures import (FAIL_COLOUR, FIGURE_KINDS, FORMATS, METHOD_STYLES,  # noqa
 from .series import expand_layout_params, reader_keys  # noqa: E402
 from .schema import SCHEMA_VERSION  # noqa: E402
 from .statuses import BROKEN_STATUSES  # noqa: E402
-from .store import manifest_version, read_manifest  # noqa: E402
+from .fileio import atomic_write, make_dirs  # noqa: E402
+from .store import manifest_version, read_manifest, read_table  # noqa: E402
 from .util import did_you_mean, fmt_value, unknown_name  # noqa: E402
 
 __all__ = ["FIGURES", "METHOD_STYLES", "FORMATS", "method_style", "validate_figure",
@@ -119,6 +118,18 @@ def _broken_entry() -> tuple:
     """The legend entry of the red crosses (singular, non-finite or failed cases)."""
     return (Line2D([], [], linestyle="none", marker="x", color=FAIL_COLOUR,
                    markeredgewidth=1.6), "singular / non-finite / failed")
+
+
+def _mark_unstable(ax, g, x, y) -> bool:
+    """Grey squares round the points of ``g`` whose timing is unstable; whether any."""
+    bad = g[g["time_unstable"].astype(bool)] if "time_unstable" in g.columns else g.iloc[:0]
+    ax.plot(bad[x], bad[y], linestyle="none", marker="s", markersize=9, markerfacecolor="none",
+            markeredgecolor="0.45", markeredgewidth=0.9, zorder=5)
+    return not bad.empty
+
+
+_UNSTABLE_ENTRY = (Line2D([], [], linestyle="none", marker="s", markerfacecolor="none",
+                          markeredgecolor="0.45"), "unstable timing (IQR > 20% of median)")
 
 
 def _reference_entry(label: str) -> tuple:
@@ -279,7 +290,7 @@ def _rmse_time(fig, data, spec):
     y = spec["y"]
     pts = pts[pts["column"] == y]
     handles, labels = [], []
-    broken_seen = False
+    broken_seen = unstable_seen = False
     for sid, g in styler.series(pts):
         g = g.sort_values("dx", ascending=False)
         row = g.iloc[0]
@@ -290,6 +301,7 @@ def _rmse_time(fig, data, spec):
         broken = g[g["mark"].isin(BROKEN_STATUSES)]
         _mark_broken(ax, broken["time_s"])
         broken_seen |= not broken.empty
+        unstable_seen |= _mark_unstable(ax, ok, "time_s", "value")
         handles.append(_series_handle(st))
         labels.append(styler.label(row))
     front = pts[pts["on_front"].astype(bool) & (pts["value"] > 0)].sort_values("time_s")
@@ -303,7 +315,9 @@ def _rmse_time(fig, data, spec):
                              markerfacecolor="none", linewidth=0.9), "Pareto front"))
     if broken_seen:
         extra.append(_broken_entry())
-    ax.set_xlabel("time of one gradient evaluation [s] (median of repeats)")
+    if unstable_seen:
+        extra.append(_UNSTABLE_ENTRY)
+    ax.set_xlabel("time of one gradient evaluation [s] (median of calibrated samples)")
     ax.set_ylabel(y)
     _finish(ax, spec, data, f"work precision: {y} against run time", handles, labels, extra)
 
@@ -315,7 +329,7 @@ def _time_n(fig, data, spec):
     # timings do not depend on the error column: take one column's copy of the points
     pts = pts[pts["column"] == pts["column"].iloc[0]] if not pts.empty else pts
     handles, labels = [], []
-    broken_seen = False
+    broken_seen = unstable_seen = False
     ns, ts = [], []
     for sid, g in styler.series(pts):
         g = g.sort_values("n_particles")
@@ -337,6 +351,7 @@ def _time_n(fig, data, spec):
             ax.plot(broken["n_particles"], broken[y], linestyle="none", marker="x",
                     color=FAIL_COLOUR, markersize=7, markeredgewidth=1.6, zorder=5)
             broken_seen = True
+        unstable_seen |= _mark_unstable(ax, g, "n_particles", y)
         ns += list(g["n_particles"])
         ts += list(g[y])
         handles.append(_series_handle(st))
@@ -351,6 +366,8 @@ def _time_n(fig, data, spec):
         extra.append(_reference_entry("O(N) reference"))
     if broken_seen:
         extra.append(_broken_entry())
+    if unstable_seen:
+        extra.append(_UNSTABLE_ENTRY)
     ax.set_xlabel("number of particles N")
     ax.set_ylabel(f"{y} [s]")
     _finish(ax, spec, data, f"run time ({y}) against particle count", handles, labels, extra)
@@ -366,9 +383,7 @@ assert set(FIGURES) == set(FIGURE_KINDS), "plots.FIGURES and figures.FIGURE_KIND
 
 
 def _read_table(root: Path, stem: str) -> pd.DataFrame:
-    if (root / f"{stem}.parquet").exists():
-        return pd.read_parquet(root / f"{stem}.parquet")
-    return pd.read_csv(root / f"{stem}.csv")
+    return read_table(root, stem, f"run `sphconv plot {root}` to rewrite it")
 
 
 def _tables_stale(root: Path) -> bool:
@@ -424,18 +439,21 @@ def _draw_scene(root, i, scene, points, slopes, formats) -> list[Path]:
     written = []
     for spec in specs:
         fig = Figure(figsize=(8.0, 4.8), layout="constrained")
-        if sp.empty:
-            ax = fig.add_subplot(111)
-            ax.text(0.5, 0.5, f"scene {name!r} has no cases", ha="center",
-                    transform=ax.transAxes)
-        else:
-            FIGURES[spec["kind"]](fig, data, spec)
-        for fmt in formats:
-            path = figure_path(root, name, spec["name"], fmt)
-            meta = {"png": {"Software": None}, "pdf": {"CreationDate": None},
-                    "svg": {"Date": None}}[fmt]
-            fig.savefig(path, dpi=150, metadata=meta)
-            written.append(path)
+        with warnings.catch_warnings(), np.errstate(all="ignore"):
+            warnings.simplefilter("ignore")  # limits near the float64 range: drawn anyway
+            if sp.empty:
+                ax = fig.add_subplot(111)
+                ax.text(0.5, 0.5, f"scene {name!r} has no cases", ha="center",
+                        transform=ax.transAxes)
+            else:
+                FIGURES[spec["kind"]](fig, data, spec)
+            for fmt in formats:
+                path = figure_path(root, name, spec["name"], fmt)
+                meta = {"png": {"Software": None}, "pdf": {"CreationDate": None},
+                        "svg": {"Date": None}}[fmt]
+                atomic_write(path, lambda p, fmt=fmt, meta=meta: fig.savefig(
+                    p, format=fmt, dpi=150, metadata=meta))
+                written.append(path)
     return written
 
 
@@ -461,7 +479,7 @@ def plot_results(results_dir, formats=("png", "pdf"), scenes=None) -> list[Path]
     Raises
     ------
     UserError
-        For an unknown format or scene name.
+        For an unknown format or scene name, a damaged folder or a failed write.
     """
     root = Path(results_dir)
     if isinstance(formats, str):
@@ -474,7 +492,7 @@ def plot_results(results_dir, formats=("png", "pdf"), scenes=None) -> list[Path]
     points = expand_layout_params(_read_table(root, "points"))
     slopes = _read_table(root, "slopes")
     chosen = _scenes(root, points, scenes)
-    (root / "figures").mkdir(parents=True, exist_ok=True)
+    make_dirs(root / "figures")
     written = []
     with matplotlib.rc_context(_RC):
         for i, scene in enumerate(chosen):

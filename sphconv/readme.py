@@ -11,6 +11,9 @@ import re
 import sys
 from pathlib import Path
 
+from .errors import UserError
+from .fileio import atomic_write_text, read_text
+
 BLOCKS = {
     "paper-report": "results/paper/report.md",
     "paper-cheapest": "results/paper/cheapest.md",
@@ -74,7 +77,7 @@ def splice(text: str, root: Path) -> str:
         text (with one final newline); blocks whose file is missing are left as
         they are.
     """
-    bodies = {name: (lambda p=root / rel: p.read_text().rstrip("\n") + "\n")
+    bodies = {name: (lambda p=root / rel: read_text(p, "write it again").rstrip("\n") + "\n")
               for name, rel in BLOCKS.items() if (root / rel).exists()}
     bodies.update({name: (lambda n=name: code_block(n)) for name in CODE_BLOCKS})
     for name, body in bodies.items():
@@ -92,15 +95,21 @@ def main(argv=None):
     argv : list of str, optional
         ``[ROOT]``, the repository root (default the current folder).
 
-    Writes ``ROOT/README.md`` only when a block changed, and says so.
+    Writes ``ROOT/README.md`` (atomically) only when a block changed, and says so.  A
+    missing, unreadable or unwritable file: the message on stderr and exit 2 or 3, as
+    ``sphconv`` (see sphconv.fileio).
     """
     root = Path(argv[0] if argv else ".")
     readme = root / "README.md"
-    old = readme.read_text()
-    new = splice(old, root)
-    if new != old:
-        readme.write_text(new)
-        print(f"updated the generated blocks of {readme}")
+    try:
+        old = read_text(readme, "run this from the repository root or name it")
+        new = splice(old, root)
+        if new != old:
+            atomic_write_text(readme, new, "run this again")
+            print(f"updated the generated blocks of {readme}")
+    except UserError as e:  # a missing or unwritable file: the message, no traceback
+        print(f"error: {e}", file=sys.stderr)
+        sys.exit(e.exit_code)
 
 
 if __name__ == "__main__":

@@ -17,16 +17,15 @@ stopping after the current case, a second signal at once) and :func:`_write_tabl
 from __future__ import annotations
 
 import contextlib
-import math
 import os
 import signal
 import socket
 from dataclasses import asdict, dataclass, field
 
 from .errors import UserError
-from .util import unknown_name
-from .particles import layout_param_defaults
+from .machine import available_memory
 from .study import Case, code_version, compute_group, expand, group_cases
+from .run_options import matches, parse_particles_filter, select_particles
 
 __all__ = ["run_study", "RunSummary", "parse_particles_filter", "check_memory",
            "BYTES_PER_PARTICLE"]
@@ -63,44 +62,8 @@ class _Run:
     summary: RunSummary = field(default_factory=RunSummary)
 
 
-# ------------------------------------------------------------------ selection
-
-
-def _matches(case: Case, conditions) -> bool:
-    ident = {**case.layout_kwargs, **asdict(case)}
-    for key, value in conditions:
-        have = ident.get(key)
-        if isinstance(have, float):
-            try:
-                if not math.isclose(have, float(value), rel_tol=1e-12):
-                    return False
-            except ValueError:
-                return False
-        elif str(have) != value:
-            return False
-    return True
-
-
-def parse_particles_filter(text: str | None):
-    """``--particles`` value: 'all' or comma-separated key=value conditions.
-
-    The keys are the fields of a case and the layout parameters (e.g. ``jitter=0.25``,
-    which matches the cases whose layout takes that jitter).
-    """
-    if text is None:
-        return None
-    if text.strip() == "all":
-        return []
-    names = set(Case.__dataclass_fields__) | set(layout_param_defaults())
-    conds = []
-    for part in text.split(","):
-        if "=" not in part:
-            raise UserError(f"--particles: expected key=value pairs or 'all'; got {part!r}")
-        k, v = (s.strip() for s in part.split("=", 1))
-        if k not in names:
-            raise UserError(f"--particles: {unknown_name('key', k, sorted(names))}")
-        conds.append((k, v))
-    return conds
+# --particles: sphconv.run_options (parse_particles_filter is re-exported here)
+_matches = matches
 
 
 def check_memory(unique, allow_large=False):
@@ -109,9 +72,8 @@ def check_memory(unique, allow_large=False):
         return
     n_max = max(c.n_particles for c in unique)
     need = n_max * BYTES_PER_PARTICLE
-    try:
-        avail = os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
-    except (ValueError, OSError, AttributeError):  # pragma: no cover
+    avail = available_memory()
+    if avail is None:  # pragma: no cover - neither /proc/meminfo nor sysconf
         return
     if need > 0.5 * avail and not allow_large:
         raise UserError(
@@ -139,7 +101,7 @@ def run_study(study, store, *, force=False, dry_run=False, particles=None,
     run.rows, run.unique = expand(study)
     run.summary = RunSummary(n_cases=len(run.unique), out_dir=str(store.root))
     _load_cache(run)
-    want = {c for c in run.unique if particles is not None and _matches(c, particles)}
+    want = select_particles(particles, run.unique)
     todo = _plan(run, force, want)
     if dry_run:
         _print_plan(run, todo)
@@ -148,14 +110,21 @@ def run_study(study, store, *, force=False, dry_run=False, particles=None,
     if getattr(store, "older_version", None):
         echo(f"note: {store.root} holds tables of schema version {store.older_version}; this run "
              "writes them in the current version and computes every case again")
+    if getattr(store, "rebuilt", None):
+        echo(f"note: {store.rebuilt}")
     started, load_start = _now(), _load()
-    if load_start is not None and load_start > 0.5 * (os.cpu_count() or 1):
-        echo(f"warning: the load average is {load_start:.2f} on {os.cpu_count()} cores; run "
+    cores = os.cpu_count() or 1  # the load average counts the whole machine's work
+    if load_start is not None and load_start > 0.5 * cores:
+        echo(f"warning: the load average is {load_start:.2f} on {cores} cores; run "
              "times measured now share the machine and are not comparable with a quiet run")
+    times = {"started": started, "load_average_start": load_start}
     try:
         _execute(run, todo, want, executor, progress)
-    finally:
-        _write_tables(run, executor, {"started": started, "load_average_start": load_start})
+    except BaseException:  # the tables of what finished, if they can be written; the
+        with contextlib.suppress(UserError):  # first error is the one the user needs
+            _write_tables(run, executor, times)
+        raise
+    _write_tables(run, executor, times)
     run.summary.n_failed = sum(1 for c in run.unique if run.results.get(
         c.key(run.version), {}).get("status") == "failed")
     return run.summary
@@ -203,11 +172,19 @@ def _execute(run: _Run, todo, want, executor, progress) -> None:
 
     threads, host = numba.get_num_threads(), socket.gethostname()
     groups = group_cases(todo)
+    done = 0
+
+    def started(case):  # in this process the display names the case being computed
+        if progress:
+            progress(done, len(todo), case_label(case))
+
     if executor is None:
-        results = (r for g in groups for r in compute_group(g, run.unique, threads, want))
+        results = (r for g in groups
+                   for r in compute_group(g, run.unique, threads, want, on_start=started))
     else:
         results = executor.map_groups(groups, run.unique, want)
-    done = 0
+        if progress and todo:
+            progress(0, len(todo), "cases sent to the workers")
     with _stop_on_signal(run.echo) as stop:
         try:
             for case, row, payload in results:
@@ -215,18 +192,27 @@ def _execute(run: _Run, todo, want, executor, progress) -> None:
                 if payload is not None:
                     run.store.write_particles(key, *payload)
                 row = dict(row, code_version=run.version, host=row.pop("host", host))
+                run.store.append_cache(key, row)  # first: a case counts once it is cached
                 run.results[key] = row
-                run.store.append_cache(key, row)
                 run.summary.n_run += 1
                 done += 1
                 if progress:
-                    progress(done, len(todo), f"{case.method} eta={case.eta:g} dx={case.dx:.3g}")
+                    progress(done, len(todo), f"done: {case_label(case)}")
                 if stop["requested"]:
                     raise KeyboardInterrupt
         except KeyboardInterrupt:
             run.summary.interrupted = True
             run.echo(f"interrupted: {done} of {len(todo)} cases finished and kept; "
                      "run the same command again to resume")
+        finally:  # stop the executor's workers now, also when a write failed
+            if hasattr(results, "close"):
+                results.close()
+
+
+def case_label(case: Case) -> str:
+    """What the progress display says of a case: method, function, eta, dx and N."""
+    return (f"{case.method} {case.function} eta={case.eta:g} dx={case.dx:.3g} "
+            f"N={case.n_particles}")
 
 
 @contextlib.contextmanager

@@ -29,6 +29,11 @@ of an older version to this one, step by step:
         filled for every layout) became one column ``layout_params``: the JSON of the
         parameters the row's layout declares (``sphconv.particles``), e.g.
         ``{"base": "nodes", "jitter": 0.25}``, ``{}`` for nodes.
+2 -> 3  calibrated timing (``sphconv.timing``): new columns ``loops`` (evaluations per
+        timed sample; 1 in older tables, where each sample was one call) and
+        ``time_unstable`` (recomputed from ``time_iqr_s`` and ``time_s``); ``threads``
+        now counts the threads the evaluation used, not the threads Numba had; new
+        column ``n_overflow`` (particles flagged overflow, flag 4; 0 in older tables).
 """
 from __future__ import annotations
 
@@ -40,7 +45,7 @@ __all__ = ["Column", "COLUMNS", "SCHEMA_VERSION", "CASE_COLUMNS", "IDENTITY_COLU
            "infer_version", "column_reference"]
 
 #: Version of the table schema written by this code (see the module docstring).
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
 
 _TYPES = {"str": str, "float": float, "int": int}
 _MISSING = {"str": "", "float": math.nan, "int": 0}
@@ -110,6 +115,8 @@ COLUMNS: tuple[Column, ...] = (
            ("n_nonfinite", "int", "particles with a non-finite gradient"),
            ("n_singular", "int", "flagged particles (any flag)"),
            ("n_few", "int", "particles flagged for too few neighbours"),
+           ("n_overflow", "int", "particles flagged because the method's sums overflowed "
+                                 "float64"),
            ("n_illcond", "int", "particles flagged singular or ill-conditioned"),
            ("cond_max", "float", "largest scaled condition number (NaN: nothing inverted)"),
            ("nbr_min", "int", "fewest neighbours of a particle, itself included"),
@@ -117,14 +124,19 @@ COLUMNS: tuple[Column, ...] = (
            ("n_pairs", "int", "ordered pairs visited"),
            ("roundoff_floor", "float", "estimated round-off level of the error")),
     *_cols("timing",
-           ("time_s", "float", "median run time of one evaluation, seconds"),
-           ("time_min_s", "float", "fastest evaluation"),
-           ("time_max_s", "float", "slowest evaluation"),
-           ("time_iqr_s", "float", "interquartile range of the run times"),
-           ("repeats", "int", "timed evaluations"),
+           ("time_s", "float", "median run time of one evaluation, seconds (over the "
+                               "timed samples, each a calibrated loop: sphconv.timing)"),
+           ("time_min_s", "float", "fastest sample, per evaluation"),
+           ("time_max_s", "float", "slowest sample, per evaluation"),
+           ("time_iqr_s", "float", "interquartile range of the samples, per evaluation"),
+           ("repeats", "int", "timed samples"),
+           ("loops", "int", "evaluations per sample (calibrated to last min_sample_s)"),
+           ("time_unstable", "int", "1 if time_iqr_s > 20% of time_s: too noisy to rank "
+                                    "by run time"),
            ("compile_s", "float", "first call minus the median: compiling or loading the "
                                   "cache"),
-           ("threads", "int", "Numba threads")),
+           ("threads", "int", "threads the evaluation used (1 below the parallel "
+                              "crossover: sphconv.api.threads_for)")),
     *_cols("diagnostic",
            ("n_fixed", "int", "flagged particles given a value by the singular policy"),
            ("fallback", "str", "what the policy used there")),
@@ -206,7 +218,27 @@ def _v1_layout_params(df):
     return df
 
 
-_UPGRADES = {1: _v1_layout_params}
+def _v2_timing(df):
+    """2 -> 3: ``loops`` = 1 and ``time_unstable`` from the recorded spread."""
+    from .timing import is_unstable
+
+    df = df.copy()
+    if "n_overflow" not in df.columns:
+        at = df.columns.get_loc("n_few") + 1 if "n_few" in df.columns else len(df.columns)
+        df.insert(at, "n_overflow", 0)
+    if "loops" not in df.columns:
+        at = df.columns.get_loc("repeats") + 1 if "repeats" in df.columns else len(df.columns)
+        df.insert(at, "loops", 1)
+    if "time_unstable" not in df.columns:
+        if {"time_iqr_s", "time_s"} <= set(df.columns):
+            flags = [int(is_unstable(q, m)) for q, m in zip(df["time_iqr_s"], df["time_s"])]
+        else:
+            flags = 0
+        df.insert(df.columns.get_loc("loops") + 1, "time_unstable", flags)
+    return df
+
+
+_UPGRADES = {1: _v1_layout_params, 2: _v2_timing}
 #: Schema versions this code reads (older ones are upgraded by :func:`upgrade`).
 READABLE_VERSIONS = tuple(range(1, SCHEMA_VERSION + 1))
 
@@ -216,6 +248,8 @@ def infer_version(columns) -> int:
     columns = set(columns)
     if "layout_params" not in columns and columns & set(V1_LAYOUT_COLUMNS):
         return 1
+    if "time_s" in columns and "loops" not in columns:
+        return 2
     return SCHEMA_VERSION
 
 

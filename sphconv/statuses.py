@@ -5,15 +5,18 @@ Every module that writes, orders or explains one of these names imports it from 
 Particle flags (int8, one per particle, written by the gradient routines)
 --------------------------------------------------------------------------
 0 ok, 1 too few neighbours for the method, 2 singular (a zero or non-positive pivot),
-3 ill-conditioned (scaled condition number above ``cond_limit``).  A flagged
-particle's gradient is NaN unless the scene's singular policy gives it a counted value.
+3 ill-conditioned (scaled condition number above ``cond_limit``), 4 overflow (the
+method's arithmetic left float64 although nothing was singular: field values near the
+largest double, or a spacing so small that ``f / h`` overflows; set by the API after
+every routine, ``sphconv.checks.flag_overflow``).  A flagged particle's gradient is NaN
+unless the scene's singular policy gives it a counted value.
 
 Case statuses (one per row of the tables), best first
 -----------------------------------------------------
 ``STATUSES`` is the single order used everywhere a worst status is taken (the
 stability matrix, the aggregation of seeds in the analysis):
 
-    roundoff < ok < fallback < singular < nonfinite < failed
+    roundoff < ok < fallback < singular < overflow < nonfinite < failed
 
 ``roundoff`` is ranked *better* than ``ok``: both are finite everywhere, and
 ``roundoff`` is the stronger statement (the error is at the round-off floor).  So
@@ -27,22 +30,25 @@ Claim statuses (what a study records about one of the paper's claims)
 from __future__ import annotations
 
 __all__ = [
-    "FLAG_OK", "FLAG_FEW", "FLAG_SINGULAR", "FLAG_ILLCOND", "FLAG_NAMES",
+    "FLAG_OK", "FLAG_FEW", "FLAG_SINGULAR", "FLAG_ILLCOND", "FLAG_OVERFLOW", "FLAG_NAMES",
     "STATUSES", "STATUS_LEGEND", "BROKEN_STATUSES", "ROUNDOFF_FACTOR", "status_rank",
     "worst_status", "CLAIM_STATUSES",
 ]
 
-FLAG_OK, FLAG_FEW, FLAG_SINGULAR, FLAG_ILLCOND = 0, 1, 2, 3
+FLAG_OK, FLAG_FEW, FLAG_SINGULAR, FLAG_ILLCOND, FLAG_OVERFLOW = 0, 1, 2, 3, 4
 FLAG_NAMES = {FLAG_OK: "ok", FLAG_FEW: "too_few_neighbours", FLAG_SINGULAR: "singular",
-              FLAG_ILLCOND: "ill_conditioned"}
+              FLAG_ILLCOND: "ill_conditioned", FLAG_OVERFLOW: "overflow"}
 
 #: Case statuses, best first (see the module docstring for why roundoff precedes ok).
-STATUSES = ("roundoff", "ok", "fallback", "singular", "nonfinite", "failed")
+STATUSES = ("roundoff", "ok", "fallback", "singular", "overflow", "nonfinite", "failed")
 STATUS_LEGEND = {
     "roundoff": "every particle finite; error within 10x of the estimated round-off floor",
     "ok": "every particle finite; error above the round-off floor",
     "fallback": "some particles flagged, given a value by the scene's singular policy (counted)",
     "singular": "some particles flagged (too few neighbours, singular or ill-conditioned): "
+                "NaN there, counted",
+    "overflow": "some particles flagged because the method's sums overflowed float64 (field "
+                "values near the largest double, or a spacing below what float64 resolves): "
                 "NaN there, counted",
     "nonfinite": "a non-finite gradient that no flag explains (a bug if it ever appears)",
     "failed": "the case raised an exception (message recorded); the run went on",
@@ -52,7 +58,7 @@ STATUS_LEGEND = {
 #: covers its constant while staying far below any truncation error that is resolved.
 ROUNDOFF_FACTOR = 10.0
 #: Statuses whose error is not a finite number at every particle: never fitted.
-BROKEN_STATUSES = ("singular", "nonfinite", "failed")
+BROKEN_STATUSES = ("singular", "overflow", "nonfinite", "failed")
 
 CLAIM_STATUSES = ("reproduced", "not_reproduced", "partial")
 

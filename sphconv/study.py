@@ -20,20 +20,21 @@ import functools
 import hashlib
 import json
 import math
-import time
 from dataclasses import asdict, make_dataclass
 from pathlib import Path
 
 import numpy as np
 
 from .api import bind, prepare
-from .config import Scene, Study, Timing
+from .config import Scene, Study
 from .fields import FieldSpec, make_field
 from .kernels import get_kernel
 from .particles import get_layout, make_particles, n_intervals
 from .policy import apply_policy
 from .schema import COLUMNS, failed_row, result_row
-from .statuses import FLAG_FEW, FLAG_SINGULAR, ROUNDOFF_FACTOR
+from .statuses import FLAG_FEW, FLAG_ILLCOND, FLAG_OVERFLOW, FLAG_SINGULAR, ROUNDOFF_FACTOR
+from .threads import limit_threads
+from .timing import Timing, measure
 
 __all__ = ["Case", "expand", "evaluate_case", "compute_group", "group_cases", "by_windows",
            "failed_case_row", "code_version"]
@@ -143,83 +144,96 @@ def expand(study: Study):
 # --------------------------------------------------------------- evaluation
 
 
-def _time(call, timing: Timing):
-    times, spent = [], 0.0
-    while len(times) < timing.min_repeats or (spent < timing.budget_s and len(times) < timing.max_repeats):
-        t0 = time.perf_counter()
-        call()
-        dt = time.perf_counter() - t0
-        times.append(dt)
-        spent += dt
-    return np.asarray(times)
-
-
 def _rms(e):
-    return float(np.sqrt(np.mean(e * e))) if e.size else math.nan
+    """Root mean square of ``e``; NaN if empty.  Where the squares overflow although every
+    value is finite (errors above ~1e154), the same mean is taken of ``e / max|e|`` and
+    scaled back, so a finite error never has an infinite RMS."""
+    if not e.size:
+        return math.nan
+    with np.errstate(over="ignore"):
+        r = float(np.sqrt(np.mean(e * e)))
+    if math.isinf(r) and np.isfinite(e).all():
+        m = float(np.max(np.abs(e)))
+        r = m * float(np.sqrt(np.mean((e / m) ** 2)))
+    return r
 
 
-def evaluate_case(case: Case, prepared, f, exact, timing: Timing, threads: int):
+def evaluate_case(case: Case, prepared, f, exact, timing: Timing):
     """Run and time one case on prepared particles; return ``(row, result)``."""
     x = prepared.x
-    kern = prepared.kernel
     call, res = bind(case.method, prepared, f, case.cond_limit)
-    fixed = {"n": 0, "used": ""}
+    fixed = {"n": 0, "used": "", "grad": None}
 
     def evaluate():  # what is timed: the jitted gradient and the singular policy
         call()
         fixed["n"], fixed["used"] = apply_policy(case.singular, case.method, prepared, f,
                                                  case.cond_limit, res)
+        if fixed["grad"] is None:  # the first call's result is the one kept
+            fixed["grad"] = res.grad.copy()
 
-    t0 = time.perf_counter()
-    evaluate()  # the first call compiles (or loads from Numba's cache); its result is kept
-    first = time.perf_counter() - t0
-    grad = res.grad.copy()
-    times = _time(evaluate, timing)
+    with limit_threads(call.threads):  # the whole timing at the thread count it uses
+        timed = measure(evaluate, timing)
+    grad = fixed["grad"]
     if not np.array_equal(grad, res.grad, equal_nan=True):
         raise RuntimeError("repeated evaluations gave different results")
-    err = grad - exact
-    finite = np.isfinite(grad)
-    radius = prepared.radius
-    interior = (x - case.a >= radius) & (case.b - x >= radius)
-    cond = res.cond[~np.isnan(res.cond)]
-    cond_max = float(np.max(cond)) if cond.size else math.nan
-    # Round-off: each particle's sums carry about eps * max|f| * sum|b_j| / h, with
-    # sum|b_j| ~ 2 norm w(0) for any kernel, amplified by its condition number.
-    fin = cond[np.isfinite(cond)]
-    amp = float(np.sqrt(np.mean(fin * fin))) if fin.size else 1.0
-    floor = (_EPS * float(np.max(np.abs(f))) * 2.0 * prepared.norm * float(kern.w(0.0)) / case.h
-             * max(1.0, amp))
-    n_sing = res.n_singular
-    n_nonfinite = int(np.count_nonzero(~finite))
-    rmse_finite = _rms(err[finite])
-    if n_nonfinite and n_sing:
-        status = "singular"
-    elif n_sing and fixed["n"]:
-        status = "fallback"
-    elif n_nonfinite:
-        status = "nonfinite"
-    elif rmse_finite <= ROUNDOFF_FACTOR * floor:
-        status = "roundoff"
-    else:
-        status = "ok"
-    q1, q3 = np.percentile(times, [25, 75])
+    with np.errstate(all="ignore"):  # inf and NaN are counted below, never warned about
+        err = grad - exact
+        finite = np.isfinite(grad)
+        radius = prepared.radius
+        interior = (x - case.a >= radius) & (case.b - x >= radius)
+        cond = res.cond[~np.isnan(res.cond)]
+        cond_max = float(np.max(cond)) if cond.size else math.nan
+        floor = _roundoff_floor(prepared, f, case.h, cond)
+        n_sing = res.n_singular
+        n_nonfinite = int(np.count_nonzero(~finite))
+        rmse_finite = _rms(err[finite])
+        status = _status(res.flag, finite, fixed["n"], rmse_finite, floor)
+        norms = dict(rmse=_rms(err), rmse_finite=rmse_finite, rmse_interior=_rms(err[interior]),
+                     max_error=float(np.max(np.abs(err))), l1=float(np.mean(np.abs(err))))
     row = result_row(
         n_particles=int(x.size), h=case.h,
-        rmse=_rms(err), rmse_finite=rmse_finite, rmse_interior=_rms(err[interior]),
-        max_error=float(np.max(np.abs(err))), l1=float(np.mean(np.abs(err))),
-        n_interior=int(np.count_nonzero(interior)),
+        **norms, n_interior=int(np.count_nonzero(interior)),
         n_nonfinite=n_nonfinite, n_singular=n_sing,
         n_few=int(np.count_nonzero(res.flag == FLAG_FEW)),
-        n_illcond=int(np.count_nonzero(res.flag >= FLAG_SINGULAR)),
+        n_overflow=int(np.count_nonzero(res.flag == FLAG_OVERFLOW)),
+        n_illcond=int(np.count_nonzero((res.flag == FLAG_SINGULAR) | (res.flag == FLAG_ILLCOND))),
         cond_max=cond_max, nbr_min=int(res.n_neighbours.min()), nbr_max=int(res.n_neighbours.max()),
         n_pairs=prepared.neighbours.n_pairs, roundoff_floor=floor,
-        time_s=float(np.median(times)), time_min_s=float(times.min()), time_max_s=float(times.max()),
-        time_iqr_s=float(q3 - q1), repeats=int(times.size),
-        compile_s=max(0.0, first - float(np.median(times))), threads=int(threads),
+        time_s=timed.median, time_min_s=timed.min, time_max_s=timed.max,
+        time_iqr_s=timed.iqr, repeats=timed.samples, loops=timed.loops,
+        time_unstable=int(timed.unstable), compile_s=max(0.0, timed.first_s - timed.median),
+        threads=int(call.threads),
         n_fixed=int(fixed["n"]), fallback=fixed["used"],
         status=status, message="",
     )
     return row, res
+
+
+def _roundoff_floor(prepared, f, h, cond) -> float:
+    """Estimated round-off level of the error: each particle's sums carry about eps *
+    max|f| * sum|b_j| / h, with sum|b_j| ~ 2 norm w(0) for any kernel, amplified by the
+    RMS condition number.  NaN where it is not finite (a field near the largest double:
+    then no error is "at round-off")."""
+    fin = cond[np.isfinite(cond)]
+    amp = float(np.sqrt(np.mean(fin * fin))) if fin.size else 1.0
+    floor = (_EPS * float(np.max(np.abs(f))) * 2.0 * prepared.norm
+             * float(prepared.kernel.w(0.0)) / h * max(1.0, amp))
+    return floor if math.isfinite(floor) else math.nan
+
+
+def _status(flag, finite, n_fixed, rmse_finite, floor) -> str:
+    """The case status (``sphconv.statuses``, the worst that applies): a non-finite
+    gradient no flag explains is ``nonfinite``; else overflow-flagged particles make it
+    ``overflow``, other flagged NaN ``singular``, flagged particles given values
+    ``fallback``; a finite case is ``roundoff`` within ROUNDOFF_FACTOR of its floor."""
+    flagged = flag != 0
+    if np.any(~finite & ~flagged):
+        return "nonfinite"
+    if np.any(~finite):
+        return "overflow" if np.any(~finite & (flag == FLAG_OVERFLOW)) else "singular"
+    if n_fixed and flagged.any():
+        return "fallback"
+    return "roundoff" if rmse_finite <= ROUNDOFF_FACTOR * floor else "ok"
 
 
 def by_windows(cases) -> list[list]:
@@ -247,15 +261,18 @@ def group_cases(cases):
     return list(groups.values())
 
 
-def compute_group(cases, timings, threads, want_particles=()):
+def compute_group(cases, timings, threads, want_particles=(), on_start=None):
     """Compute one group of cases sharing particles; yield ``(case, row, payload)``.
 
     Particles are built once, neighbour windows once per (kernel, kappa, eta), each
     field once.  An exception fails only the cases it touches (status "failed").
     ``payload`` holds the per-particle arrays for the cases in ``want_particles``.
+    ``on_start(case)``, if given, is called as each case starts (before its set-up).
     Everything here is plain data in and out, so an executor may run it elsewhere.
     """
     first = cases[0]
+    if on_start is not None:
+        on_start(first)
     try:
         x, vol = make_particles(first.layout, first.a, first.b, first.dx, seed=first.seed,
                                 volumes=first.volumes, **first.layout_kwargs)
@@ -272,6 +289,8 @@ def compute_group(cases, timings, threads, want_particles=()):
             prep, prep_exc = None, exc
         for c in group:
             payload = None
+            if on_start is not None and c is not first:
+                on_start(c)
             try:
                 if prep_exc is not None:
                     raise prep_exc
@@ -279,7 +298,7 @@ def compute_group(cases, timings, threads, want_particles=()):
                 if fkey not in fields:
                     fields[fkey] = c.field()(x)
                 f, exact = fields[fkey]
-                row, res = evaluate_case(c, prep, f, exact, timings[c], threads)
+                row, res = evaluate_case(c, prep, f, exact, timings[c])
                 if c in want_particles:
                     payload = (x, vol, f, exact, res)
             except (KeyboardInterrupt, MemoryError):

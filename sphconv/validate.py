@@ -92,7 +92,8 @@ def number(v, key: str, *, positive: bool = False, lo: float | None = None,
     return v
 
 
-def integer(v, key: str, *, lo: int | None = None) -> int:
+def integer(v, key: str, *, lo: int | None = None, hi: int | None = None,
+            why: str = "") -> int:
     """Check a whole number (an int, not a bool or a float).
 
     Parameters
@@ -101,8 +102,10 @@ def integer(v, key: str, *, lo: int | None = None) -> int:
         The value given.
     key : str
         Its key path.
-    lo : int, optional
-        The smallest value allowed.
+    lo, hi : int, optional
+        The smallest and the largest value allowed.
+    why : str, optional
+        Said after "must be <= hi": the reason for the cap (e.g. " (sphconv.limits)").
 
     Returns
     -------
@@ -112,12 +115,14 @@ def integer(v, key: str, *, lo: int | None = None) -> int:
     Raises
     ------
     ConfigError
-        "expected a whole number" or "must be >= lo".
+        "expected a whole number", "must be >= lo" or "must be <= hi".
     """
     if isinstance(v, bool) or not isinstance(v, int):
         fail(key, f"expected a whole number; got {v!r}")
     if lo is not None and v < lo:
         fail(key, f"must be >= {lo}; got {v!r}")
+    if hi is not None and v > hi:
+        fail(key, f"must be <= {hi:,}{why}; got {v:,}")
     return v
 
 
@@ -203,7 +208,7 @@ def choice(v, key: str, allowed, what: str = "value") -> str:
     return v
 
 
-def listed(v, key: str, *, scalar_ok: bool = True) -> list:
+def listed(v, key: str, *, scalar_ok: bool = True, what: str = "values") -> list:
     """Check a non-empty list (its items are the caller's to check).
 
     Parameters
@@ -213,7 +218,11 @@ def listed(v, key: str, *, scalar_ok: bool = True) -> list:
     key : str
         Its key path.
     scalar_ok : bool, optional
-        Accept a single value as the list ``[v]`` (``methods = "kgc"``).
+        Accept a single value as the list ``[v]`` (``methods = "kgc"``).  A table is
+        never a single value: the error names ``key`` itself, not an item ``key[0]``
+        that the file does not have.
+    what : str, optional
+        What the list holds, for the message ("expected a list of <what>").
 
     Returns
     -------
@@ -222,15 +231,18 @@ def listed(v, key: str, *, scalar_ok: bool = True) -> list:
     Raises
     ------
     ConfigError
-        "must not be empty", or "expected a list" when ``scalar_ok`` is false.
+        "must not be empty", or "expected a list" (for a table, or any single value
+        when ``scalar_ok`` is false).
     """
     if isinstance(v, list):
         if not v:
             fail(key, "must not be empty")
         return v
+    if isinstance(v, dict):
+        fail(key, f"expected a list of {what}; got a table {v!r}")
     if scalar_ok:
         return [v]
-    fail(key, f"expected a list; got {v!r}")
+    fail(key, f"expected a list of {what}; got {v!r}")
 
 
 def pair(v, key: str, *, form: str = "[lo, hi]", allow_inf: bool = False) -> list[float]:

@@ -10,7 +10,8 @@ import pandas as pd
 import pytest
 
 from sphconv import analysis
-from sphconv.analysis import (analyse, cheapest_table, fit_loglog, fit_points, slopes,
+from sphconv.cheapest import cheapest_table
+from sphconv.analysis import (analyse, fit_loglog, fit_points, slopes,
                               t_quantile, work_precision, write_slopes)
 from sphconv.statuses import worst_status
 from sphconv.store import read_cases

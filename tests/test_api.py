@@ -142,7 +142,7 @@ def test_result_fields_and_counts(case):
         assert np.array_equal(res.n_neighbours, hi - lo)
         assert res.n_singular == int(np.count_nonzero(res.flag))
         counts = res.flag_counts()
-        assert set(counts) == {"too_few_neighbours", "singular", "ill_conditioned"}
+        assert set(counts) == {"too_few_neighbours", "singular", "ill_conditioned", "overflow"}
         assert sum(counts.values()) == res.n_singular
         assert np.array_equal(np.isnan(res.grad), res.flag != 0)
 
@@ -209,13 +209,15 @@ def test_bind_call_rewrites_its_result_and_bind_validates(case):
 
 def test_evaluate_into_is_the_only_caller_of_a_routine():
     # One place spells the routine's 14 arguments; a second copy could pass them in
-    # another order and still run.  (A textual check: it catches `.routine(`, the way
-    # every caller has written it, not a routine fetched into a variable first.)
+    # another order and still run.  (A textual check: it catches `.routine(` and a
+    # routine called with the prepared positions first, the ways a caller would write it.)
     root = Path(sphconv.__file__).resolve().parent
     files = [*root.rglob("*.py"), *(root.parent / "benchmarks").glob("*.py")]
+    pattern = r"\.routine\(|routine\(\s*prepared\.x"
     callers = sorted(str(p.relative_to(root.parent)) for p in files
-                     if re.search(r"\.routine\(", p.read_text()))
+                     if re.search(pattern, p.read_text()))
     assert callers == ["sphconv/api.py"]
+    assert len(re.findall(pattern, (root / "api.py").read_text())) == 1
 
 
 def test_inputs_are_not_modified(case):

@@ -16,9 +16,10 @@ def _invoke(*args):
 
 def test_study_too_large_for_memory_is_refused_with_the_estimate(tmp_path):
     cfg = tmp_path / "huge.toml"
-    # 2e10 particles at 112 bytes each: terabytes, far beyond any test machine.
+    # 2e9 particles at 112 bytes each: 224 GB, far beyond any test machine, and within
+    # the 2^31 intervals a case may have (sphconv.limits.MAX_INTERVALS).
     cfg.write_text(Path(SMOKE).read_text().replace(
-        "dx = [0.1, 0.05, 0.025]", "dx = [1e-10]"))
+        "dx = [0.1, 0.05, 0.025]", "dx = [1e-9]"))
     res = _invoke("run", str(cfg), "--out", str(tmp_path / "o"))
     assert res.exit_code == 2, res.output
     assert "particles" in res.output and "GiB" in res.output and "--allow-large" in res.output
@@ -59,3 +60,35 @@ def test_corrupt_table_is_reported_by_plot_and_check_and_rewritten_by_run(tmp_pa
     res = _invoke("run", SMOKE, "--out", str(out), "-q")  # every case from the cache
     assert res.exit_code == 0
     assert _invoke("check", str(out)).exit_code == 0
+
+
+# ------------------------------------------------------------------ absurd sizes (issue 12)
+
+
+@pytest.mark.parametrize("settings,key", __import__("test_config_fuzz").ABSURD,
+                         ids=lambda v: v if isinstance(v, str) else None)
+def test_absurd_sizes_exit_2_naming_the_key(settings, key, tmp_path):
+    """Every absurd size of the loader fuzz, through the command line: exit 2 at once,
+    the key to change named, no traceback, nothing written."""
+    import copy
+
+    from test_config_fuzz import BASE
+    from toml_text import toml_document
+
+    doc = copy.deepcopy(BASE)
+    doc["scenes"][0].update(settings)
+    cfg = tmp_path / "absurd.toml"
+    cfg.write_text(toml_document(doc))
+    res = _invoke("run", str(cfg), "--out", str(tmp_path / "o"))
+    assert res.exit_code == 2, res.output
+    assert f"absurd.toml: {key}: " in res.output and "Traceback" not in res.output
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_table_where_a_list_belongs_is_named_through_the_command_line(tmp_path):
+    cfg = tmp_path / "t.toml"
+    cfg.write_text(Path(SMOKE).read_text().replace('methods = ["rk1", "rk2"]',
+                                                   'methods = { rk1 = true }'))
+    res = _invoke("run", str(cfg), "--dry-run")
+    assert res.exit_code == 2, res.output
+    assert "scenes[1].methods: expected a list of method names; got a table" in res.output

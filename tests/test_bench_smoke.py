@@ -42,7 +42,20 @@ def test_numpy_reference_equals_rk2(layout, eta):
 def test_quick_core_on_tiny_sizes(tmp_path):
     cfg = bench_run.tiny_config()
     df = bench_run.run_suites(cfg, log=lambda msg: None, subprocesses=False)
-    assert set(df.suite) == {"ratio", "threads", "n_sweep"}
+    assert set(df.suite) == {"ratio", "threads", "n_sweep", "crossover", "paper_threads",
+                             "api_overhead"}
+    cross = df[df.suite == "crossover"]
+    assert set(cross.variant) == {"1 thread", "all threads", "auto"}
+    assert set(cross.n) == set(cfg["crossover_n"]) and set(cross.method) == set(cfg["methods"])
+    auto = cross[cross.variant == "auto"]
+    from sphconv.threads import threads_for
+    assert list(auto.threads) == [threads_for(m, n, p) for m, n, p in
+                                  zip(auto.method, auto.n, auto.n_pairs)]
+    paper = df[(df.suite == "paper_threads") & (df.variant == "auto")]
+    assert len(paper) and (paper.ratio_to_1_thread > 0).all()
+    over = df[df.suite == "api_overhead"]
+    assert set(over.variant) == {"routine", "gradient", "run_prepared", "run_prepared_out"}
+    assert (over[over.variant == "routine"].ratio_to_routine == 1.0).all()
     assert set(df[df.suite == "ratio"].method) == {"rk2", "sph", "rk2_numpy"}
     sweep = df[df.suite == "n_sweep"]
     assert set(sweep.method) == set(cfg["methods"])
@@ -57,8 +70,10 @@ def test_quick_core_on_tiny_sizes(tmp_path):
 
     bench_run.write(df, tmp_path, log=lambda msg: None)
     for name in ("bench.csv", "bench.parquet", "targets.md", "time_vs_n.png",
-                 "threads_and_rates.png"):
+                 "threads_and_rates.png", "crossover.png", "api_overhead.png"):
         assert (tmp_path / name).stat().st_size > 0, name
     md = (tmp_path / "targets.md").read_text()
     assert "| target | required | measured | met | shortfall |" in md
     assert len(report.targets_rows(df)) >= 5
+    assert "## Serial/parallel crossover" in md and "## The API's own overhead" in md
+    assert "every configs/paper.toml case" in md

@@ -226,3 +226,170 @@ def test_shipped_configs_give_the_committed_cases(name):
                 .itertuples(index=False, name=None))
     assert len(have) == len(want)
     assert have == want
+
+
+# ------------------------------------------------------------------ every table, every cap
+# Issue 12, class 1 and 7: the key an error names is the one to change, in every table
+# of the file; every size a study asks for is capped (sphconv.limits) before anything is
+# built.  The document is data (tests/toml_text.py writes it), so the tests walk it.
+
+import copy  # noqa: E402
+
+from toml_text import toml_document  # noqa: E402
+
+FULL = {
+    "study": {"name": "t", "description": "every table"},
+    "defaults": {"timing": {"budget_s": 0.0}, "kernel": "cubic_spline"},
+    "run": {"jobs": 1},
+    "scenes": [{
+        "name": "s",
+        "functions": [{"name": "power", "p": 2}],
+        "methods": ["kgc", "rk2"],
+        "eta": {"kgc": [1.0], "rk2": [2.0]},
+        "dx": {"start": 0.1, "ratio": 0.5, "levels": 2},
+        "timing": {"min_repeats": 1},
+        "figures": [{"kind": "rmse_dx"}],
+        "expect": [{"kind": "slope", "claim": "c", "select": {"method": "kgc"},
+                    "range": [1.0, 2.0]}],
+    }],
+}
+
+
+def _tables(node, path=()):
+    """The path of every table in ``node`` (a list item as its index)."""
+    if isinstance(node, dict):
+        yield path
+        items = node.items()
+    elif isinstance(node, list):
+        items = enumerate(node)
+    else:
+        return
+    for k, v in items:
+        yield from _tables(v, (*path, k))
+
+
+def _key(path) -> str:
+    out = ""
+    for p in path:
+        out += f"[{p}]" if isinstance(p, int) else (f".{p}" if out else p)
+    return out
+
+
+def _at(doc, path):
+    for p in path:
+        doc = doc[p]
+    return doc
+
+
+def _error(doc):
+    with pytest.raises(ConfigError) as e:
+        parse_study(toml_document(doc), "cfg.toml")
+    return e.value
+
+
+def test_the_full_document_is_valid():
+    assert len(expand(parse_study(toml_document(FULL)))[0]) == 2 * 2
+
+
+@pytest.mark.parametrize("path", [p for p in _tables(FULL)], ids=_key)
+def test_an_unknown_key_is_named_in_every_table(path):
+    doc = copy.deepcopy(FULL)
+    _at(doc, path)["zzz_unknown"] = 1
+    err = _error(doc)
+    assert err.key == _key((*path, "zzz_unknown")), str(err)
+    assert "zzz_unknown" in err.message and "allowed" in err.message, str(err)
+
+
+LISTS = ["functions", "methods", "kernel", "seeds", "figures", "expect", "jitter", "eta", "dx"]
+
+
+@pytest.mark.parametrize("key", LISTS)
+def test_a_table_where_a_list_belongs_names_that_key(key):
+    doc = copy.deepcopy(FULL)
+    doc["scenes"][0].update({"layout": "jittered"})
+    doc["scenes"][0][key] = {"zzz": [1.0]}  # eta and dx take tables of their own kind
+    err = _error(doc)
+    assert err.key is not None and err.key.startswith(f"scenes[0].{key}"), str(err)
+    assert "[0]" not in err.key[len("scenes[0]"):], str(err)  # not an item that is not there
+
+
+@pytest.mark.parametrize("param,value,what", [
+    ("p", 2.5, "whole number"), ("p", 10 ** 6, "[0, 1000]"), ("c", "one", "finite real"),
+    ("scale", float("nan"), "finite"), ("zzz", 1, "unknown parameter 'zzz'"),
+])
+def test_a_function_parameter_is_named_at_its_key(param, value, what):
+    doc = copy.deepcopy(FULL)
+    doc["scenes"][0]["functions"] = [{"name": "power", param: value}]
+    err = _error(doc)
+    assert err.key == f"scenes[0].functions[0].{param}" and what in err.message, str(err)
+
+
+def test_a_per_scene_key_in_defaults_says_so():
+    doc = copy.deepcopy(FULL)
+    doc["defaults"]["title"] = "x"
+    assert "set per scene" in _error(doc).message
+
+
+def test_an_empty_out_is_refused():
+    doc = copy.deepcopy(FULL)
+    doc["study"]["out"] = " "
+    assert _error(doc).key == "study.out"
+
+
+@pytest.mark.parametrize("settings,key,allowed", [
+    ({"dx": {"start": 0.1, "levels": 101}}, "dx.levels", "<= 100"),
+    ({"dx": {"start": 0.1, "levels": 40}}, "dx.levels", "levels = 27 or fewer"),  # 20 * 2^26
+    ({"dx": {"start": 0.1, "ratio": 1e-300, "levels": 2}}, "dx.levels", "levels = 1 or fewer"),
+    ({"dx": [2.0 / 2 ** 32]}, "dx[0]", "2,147,483,648 allowed"),
+    ({"dx": [5e-324]}, "dx[0]", "allowed"),
+    ({"domain": [-1e308, 1e308]}, "domain", "overflows"),
+    ({"domain": [1e16, 1e16 + 4.0]}, "dx.start", "float64 resolution"),
+    ({"seeds": [-1]}, "seeds[0]", ">= 0"),
+    ({"timing": {"min_repeats": 10 ** 7}}, "timing.min_repeats", "<= 1,000,000"),
+    ({"timing": {"budget_s": 1e9}}, "timing.budget_s", "<= 3600"),
+    ({"timing": {"warmup": 10 ** 7}}, "timing.warmup", "<= 1,000,000"),
+    ({"timing": {"min_sample_s": 1e9}}, "timing.min_sample_s", "<= 3600"),
+    ({"eta": [1e200], "kappa": 1e200}, "eta[0]", "overflows"),
+    ({"eta": [5e-324]}, "eta[0]", "underflows"),
+    ({"layout": "graded", "ratio": 1e300}, "dx.start", "beyond float64"),
+    ({"layout": "pinched", "domain": [0.0, 0.2]}, "dx.start", "at least 3 intervals"),
+    ({"layout": "jittered", "jitter": [0.1 + 1e-7 * k for k in range(100_001)]}, "layout",
+     "100,000"),
+])
+def test_every_size_is_capped_at_its_key(settings, key, allowed):
+    doc = copy.deepcopy(FULL)
+    doc["scenes"][0].update(settings)
+    err = _error(doc)
+    assert err.key == f"scenes[0].{key}" and allowed in err.message, str(err)
+
+
+@pytest.mark.parametrize("key,value,allowed", [
+    ("jobs", 10 ** 6, "<= 4,096"), ("threads_per_worker", 10 ** 6, "<= 4,096"),
+    ("retries", 10 ** 6, "<= 100"),
+])
+def test_the_run_table_is_capped(key, value, allowed):
+    doc = copy.deepcopy(FULL)
+    doc["run"] = {key: value}
+    err = _error(doc)
+    assert err.key == f"run.{key}" and allowed in err.message, str(err)
+
+
+def test_the_cases_of_a_study_are_capped_before_they_are_built():
+    from sphconv.limits import MAX_ROWS
+
+    doc = copy.deepcopy(FULL)
+    scene = doc["scenes"][0]
+    scene["eta"] = [1.0 + k for k in range(1000)]   # 1000 x 2 methods x 2 dx = 4000 rows
+    doc["scenes"] = [dict(scene, name=f"s{i}") for i in range(MAX_ROWS // 4000 + 1)]
+    err = _error(doc)
+    assert err.key == f"scenes[{MAX_ROWS // 4000}]" and f"{MAX_ROWS:,}" in err.message
+    assert parse_study(toml_document(dict(doc, scenes=doc["scenes"][:-1])))  # one fewer fits
+
+
+def test_a_study_file_too_large_is_refused_unread(tmp_path):
+    from sphconv.limits import MAX_STUDY_BYTES
+
+    big = tmp_path / "big.toml"
+    big.write_text(GOOD + "#" * MAX_STUDY_BYTES)
+    with pytest.raises(ConfigError, match="MAX_STUDY_BYTES"):
+        load_study(big)

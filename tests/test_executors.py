@@ -24,6 +24,7 @@ from sphconv.config import load_study
 from sphconv.executors import (DASK_HINT, DaskExecutor, ProcessExecutor, available_cores,
                                split_groups)
 from sphconv.study import expand, group_cases
+from sphconv.threads import threads_for
 
 # Whole studies or worker processes: left out by `make test-fast` (tests/conftest.py).
 pytestmark = pytest.mark.slow
@@ -105,8 +106,8 @@ def _assert_complete_once(cfg, out, before):
 
 def test_dask_cluster_gives_the_serial_numbers_bit_for_bit(serial, cluster, tmp_path):
     lc, _ = cluster
-    res = _run("run", SMOKE, "--out", tmp_path, "-q", "--executor", "dask",
-               "--scheduler", lc.scheduler_address)
+    res = _run("run", SMOKE, "--out", tmp_path, "--executor", "dask",
+               "--scheduler", lc.scheduler_address)  # not -q: the notes are checked
     assert res.exit_code == 0, res.output
     assert "not comparable with local ones" in res.output  # the timing caveat
     df = _table(tmp_path)
@@ -115,13 +116,15 @@ def test_dask_cluster_gives_the_serial_numbers_bit_for_bit(serial, cluster, tmp_
     import numba  # the workers inherit this process's NUMBA_NUM_THREADS
 
     share = min(max(1, available_cores() // 2), numba.config.NUMBA_NUM_THREADS)
-    assert set(df.threads) == {share}                       # the cores shared by 2 workers
+    # each row: the threads its evaluation used, of the `share` cores a worker has
+    assert list(df.threads) == [threads_for(m, n, p, share) for m, n, p in
+                                zip(df.method, df.n_particles, df.n_pairs)]
     assert list(df.columns) == list(serial.columns)         # the same tidy table
     assert json.loads((tmp_path / "manifest.json").read_text())["n_run"] == len(df)
 
 
 def test_process_pool_gives_the_serial_numbers_bit_for_bit(serial, tmp_path):
-    res = _run("run", SMOKE, "--out", tmp_path, "-q", "--executor", "processes", "--jobs", 2,
+    res = _run("run", SMOKE, "--out", tmp_path, "--executor", "processes", "--jobs", 2,
                "--threads-per-worker", 1)
     assert res.exit_code == 0, res.output
     assert "not comparable" in res.output
@@ -139,7 +142,7 @@ def test_exclusive_timing_one_case_per_worker(serial, tmp_path):
     assert res.exit_code == 0, res.output
     d = _table(tmp_path / "d")
     _assert_same_errors(serial[serial.case_id.isin(d.case_id)].reset_index(drop=True), d)
-    res = _run("run", SMOKE, "--out", tmp_path / "p", "-q", "--executor", "processes",
+    res = _run("run", SMOKE, "--out", tmp_path / "p", "--executor", "processes",
                "--jobs", 1, "--exclusive-timing", "--max-levels", 1)
     assert res.exit_code == 0, res.output
     assert "exclusive timing" in res.output
@@ -183,8 +186,8 @@ def test_killed_pool_worker_loses_only_its_running_case(tmp_path):
         assert workers
         workers[0].kill()
 
-    cmd = [sys.executable, "-m", "sphconv.cli", "run", str(cfg), "--out", str(out), "-q",
-           "--executor", "processes", "--jobs", "2"]
+    cmd = [sys.executable, "-m", "sphconv.cli", "run", str(cfg), "--out", str(out),
+           "--executor", "processes", "--jobs", "2"]  # not -q: the warning is checked
     rc, output, before = _kill_mid_run(cmd, out, kill)
     assert rc == 0, output
     assert "killed by SIGKILL" in output and "retried" in output

@@ -43,7 +43,9 @@ def test_exact_degree_cases_reproduce_or_are_flagged(stress):
     rows = []
     for _, r in stress.iterrows():
         params = json.loads(r.function_params)
-        if r.function_name != "power" or r.status in ("singular", "fallback"):
+        if r.function_name != "power" or r.status in ("singular", "fallback", "overflow"):
+            continue
+        if r.scene in EXTREME:  # subnormal spacings: the eps-based floor does not apply
             continue
         if params["p"] <= METHODS[r.method].degree:
             rows.append((r.scene, r.method, r.function, r.dx, r.status, r.rmse, r.roundoff_floor))
@@ -72,3 +74,23 @@ def test_stability_matrix_names_every_scene(stress):
     for scene in stress.scene.unique():
         assert f"| {scene} |" in text
     assert "**singular**" in text
+
+
+EXTREME = ["tiny_support", "huge_values", "subnormal_spacing", "tiny_spacing"]
+
+
+def test_extreme_legal_parameters_never_give_an_unexplained_non_finite_number(stress):
+    ext = stress[stress.scene.isin(EXTREME)]
+    assert set(ext.scene) == set(EXTREME)
+    assert not (ext.status == "nonfinite").any()
+    # every non-finite gradient is flagged, and every finite case has finite norms
+    assert (ext.n_nonfinite <= ext.n_singular).all()
+    fine = ext[ext.status.isin(["ok", "roundoff"])]
+    assert np.isfinite(fine[["rmse", "rmse_finite", "max_error", "l1"]].to_numpy()).all()
+    # an empty support (kappa far below the spacing) is flagged, not NaN'd silently
+    tiny = ext[(ext.scene == "tiny_support") & ext.method.isin(["kgc", "cgck", "rk1", "rk2"])]
+    assert (tiny.n_few == tiny.n_particles).all() and (tiny.status == "singular").all()
+    # sums that overflow float64 get the overflow flag and status, and are counted
+    over = ext[ext.status == "overflow"]
+    assert len(over) and (over.n_overflow > 0).all()
+    assert (ext.n_overflow <= ext.n_singular).all()

@@ -10,6 +10,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+
+from sphconv.schema import SCHEMA_VERSION
 from click.testing import CliRunner
 from study_runs import slow_smoke_config
 
@@ -245,7 +247,7 @@ def test_a_run_into_a_schema_1_folder_rewrites_it(tmp_path):
     res = _run("run", SMOKE, "--out", str(out))
     assert res.exit_code == 0, res.output
     assert "schema version 1" in res.output and "computes every case again" in res.output
-    assert json.loads((out / "manifest.json").read_text())["schema_version"] == 2
+    assert json.loads((out / "manifest.json").read_text())["schema_version"] == SCHEMA_VERSION
     df = pd.read_parquet(out / "cases.parquet")
     assert "layout_params" in df.columns and "jitter" not in df.columns
     assert set(df["scene"]) == {"quadratic", "cubic"}  # the smoke study's, nothing else

@@ -184,7 +184,17 @@ def _compare_columns(e, name, ga, gb):
         r = y / x if rel == "less" else x / y
     worst = np.nanmin(r) if np.isfinite(r).any() else math.nan
     return good, (f"{name}: worst ratio {worst:.3g} over {common.size} dx"
-                  + ("" if good else f" ({int((~hold).sum())} dx fail)"))
+                  + ("" if good else f" ({int((~hold).sum())} dx fail)")
+                  + _unstable_note(e, ga, gb, common))
+
+
+def _unstable_note(e, ga, gb, common) -> str:
+    """For a claim about time: how many of the compared points have unstable timings."""
+    if e["quantity"] != "time_s" or "time_unstable" not in ga.columns:
+        return ""
+    n = sum(int(g.assign(k=g["dx"].map(dxkey)).set_index("k").loc[common, "time_unstable"]
+                .astype(bool).sum()) for g in (ga, gb))
+    return f"; {n} of {2 * common.size} timings unstable (IQR > 20% of median)" if n else ""
 
 
 def _k_compare(e, d):

@@ -7,6 +7,8 @@ import os
 import signal
 import threading
 
+from ..machine import available_cores
+
 __all__ = ["EXECUTORS", "DASK_HINT", "WorkerLost", "available_cores", "split_groups"]
 
 EXECUTORS = ("inprocess", "processes", "dask")
@@ -16,14 +18,6 @@ DASK_HINT = ("--executor dask needs the optional dask extra: pip install 'sphcon
 
 class WorkerLost(RuntimeError):
     """A worker process or dask worker died while it ran the case of this row."""
-
-
-def available_cores() -> int:
-    """Cores this process may run on (its CPU affinity, e.g. under SLURM), at least 1."""
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except (AttributeError, OSError):  # pragma: no cover - not Linux
-        return max(1, os.cpu_count() or 1)
 
 
 def split_groups(groups):

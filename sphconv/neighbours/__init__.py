@@ -10,6 +10,6 @@ example ``_windows``) with ``importlib.import_module("sphconv.neighbours.windows
 """
 from __future__ import annotations
 
-from .windows import windows
+from .windows import windows, windows_and_pairs
 
-__all__ = ["windows"]
+__all__ = ["windows", "windows_and_pairs"]

@@ -16,14 +16,16 @@ import numpy as np
 
 from .._jit import jit
 
-__all__ = ["windows"]
+__all__ = ["windows", "windows_and_pairs"]
 
 
 @jit
 def _windows(x, radius, lo, hi):
+    """Fill ``lo`` and ``hi``; return the number of ordered pairs, sum of ``hi - lo``."""
     n = x.size
     left = 0
     right = 0
+    pairs = 0
     for i in range(n):
         xi = x[i]
         while xi - x[left] >= radius:
@@ -34,13 +36,20 @@ def _windows(x, radius, lo, hi):
             right += 1
         lo[i] = left
         hi[i] = right
+        pairs += right - left
+    return pairs
 
 
 def windows(x: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray]:
     """Return int64 arrays ``(lo, hi)`` of the neighbour window of every particle."""
+    return windows_and_pairs(x, radius)[:2]
+
+
+def windows_and_pairs(x: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray, int]:
+    """``(lo, hi, n_pairs)``: the windows and the number of ordered pairs they hold
+    (self pairs included), counted in the same pass."""
     x = np.ascontiguousarray(x, dtype=np.float64)
     lo = np.empty(x.size, dtype=np.int64)
     hi = np.empty(x.size, dtype=np.int64)
-    if x.size:
-        _windows(x, float(radius), lo, hi)
-    return lo, hi
+    pairs = int(_windows(x, float(radius), lo, hi)) if x.size else 0
+    return lo, hi, pairs
