@@ -1,12 +1,19 @@
 """Measurements that need a fresh interpreter; each prints one JSON line.
 
     python -m benchmarks.worker compile METHOD   # run with NUMBA_CACHE_DIR set
+    python -m benchmarks.worker gradient METHOD  # likewise
     python -m benchmarks.worker memory METHOD N ETA
 
 ``compile``: times ``import sphconv``, the neighbour search's first call and the
 method's first call on a 1000-particle case (jitting or loading from the cache in
-NUMBA_CACHE_DIR), and reports the dispatcher's cache hits and misses, so that a
-second run with the same directory shows whether anything was recompiled.
+NUMBA_CACHE_DIR), wall clock and this process's CPU time (``*_cpu_s``: what other work
+on the machine does not inflate), and reports the cache hits and misses of the routine
+and of the kernel's pair table (``kernels._kernel_table``, compiled apart from the
+routines), so that a second run with the same directory shows whether anything was
+recompiled.
+
+``gradient``: the same for one whole ``sphconv.gradient`` call (validation, windows,
+routine) in a fresh interpreter: what a new user's first call costs.
 
 ``memory``: peak resident set size above the interpreter's baseline.  The baseline
 is taken after importing sphconv and running the method once on a tiny case (code
@@ -42,27 +49,63 @@ def _reset_peak() -> bool:
         return False
 
 
+def _clocks():
+    return time.perf_counter(), time.process_time()
+
+
+def _since(start) -> tuple[float, float]:
+    t, c = _clocks()
+    return t - start[0], c - start[1]
+
+
+def _cache_counts(meth) -> dict:
+    from sphconv.kernels import _kernel_table
+
+    def total(disp, what):
+        return int(sum(getattr(disp.stats, what).values()))
+
+    return {"cache_hits": total(meth.routine, "cache_hits"),
+            "cache_misses": total(meth.routine, "cache_misses"),
+            "table_cache_hits": total(_kernel_table, "cache_hits"),
+            "table_cache_misses": total(_kernel_table, "cache_misses")}
+
+
 def compile_times(method: str) -> dict:
-    t0 = time.perf_counter()
+    t0 = _clocks()
     import numpy as np
 
     import sphconv
     from sphconv.api import evaluate_into
     from sphconv.methods import METHODS
 
-    t1 = time.perf_counter()
+    imp = _since(t0)
+    t1 = _clocks()
     x, vol = sphconv.make_particles("cells", 0.0, 1.0, 1e-3)
     prep = sphconv.prepare(x, vol, 3e-3)
-    t2 = time.perf_counter()
+    win = _since(t1)
     meth = METHODS[method]
+    t2 = _clocks()
     evaluate_into(prep, meth, np.sin(prep.x), 1e12, prep.new_result())
-    t3 = time.perf_counter()
-    stats = meth.routine.stats
-    return {
-        "import_s": t1 - t0, "windows_first_call_s": t2 - t1, "first_call_s": t3 - t2,
-        "cache_hits": int(sum(stats.cache_hits.values())),
-        "cache_misses": int(sum(stats.cache_misses.values())),
-    }
+    first = _since(t2)
+    return {"import_s": imp[0], "windows_first_call_s": win[0], "first_call_s": first[0],
+            "windows_first_call_cpu_s": win[1], "first_call_cpu_s": first[1],
+            **_cache_counts(meth)}
+
+
+def gradient_times(method: str) -> dict:
+    t0 = _clocks()
+    import numpy as np
+
+    import sphconv
+    from sphconv.methods import METHODS
+
+    imp = _since(t0)
+    x, vol = sphconv.make_particles("cells", 0.0, 1.0, 1e-3)
+    t1 = _clocks()
+    sphconv.gradient(method, x, vol, np.sin(x), 3e-3)
+    first = _since(t1)
+    return {"import_s": imp[0], "gradient_first_call_s": first[0],
+            "gradient_first_call_cpu_s": first[1], **_cache_counts(METHODS[method])}
 
 
 def memory(method: str, n: int, eta: float) -> dict:
@@ -112,10 +155,12 @@ def main(argv) -> None:
     what = argv[0]
     if what == "compile":
         out = compile_times(argv[1])
+    elif what == "gradient":
+        out = gradient_times(argv[1])
     elif what == "memory":
         out = memory(argv[1], int(argv[2]), float(argv[3]))
     else:
-        raise SystemExit(f"unknown worker task {what!r}; use compile or memory")
+        raise SystemExit(f"unknown worker task {what!r}; use compile, gradient or memory")
     print(json.dumps(out))
 
 

@@ -12,22 +12,138 @@
 ``inline=True`` marks small helpers that are inlined at Numba's IR level into their
 callers (``inline="always"``): needed where a helper takes another jitted function as an
 argument (the accumulator of a sweep), so the caller can still be cached.
+``wrappers=False`` compiles no Python entry point, for a function only jitted code calls
+(through its address: ``kernels._kernel_table``).
+
+The rest of this module is how jitted code calls a function through its machine
+address (``address_of``, ``call_native``, and ``native_call`` for intrinsics): what
+keeps a cold compile short (see the comment below).  ``OPTIONS`` and ``JIT_OPTIONS``
+also apply to the implementations of ``numba.extending.overload``.
 """
 from __future__ import annotations
 
-from numba import njit
+from llvmlite import ir as llvm_ir
+from numba import config, njit, types
+from numba.core import cgutils
+from numba.extending import NativeValue, intrinsic, models, register_model, unbox
 
-__all__ = ["jit", "OPTIONS"]
+__all__ = ["jit", "OPTIONS", "JIT_OPTIONS", "NativeFunction", "native_call", "address_of",
+           "call_native"]
 
 OPTIONS = {"cache": True, "error_model": "numpy", "fastmath": False}
+#: The options without ``cache``: for ``numba.extending.overload(jit_options=...)``,
+#: whose implementations are compiled into (and cached with) their callers.
+JIT_OPTIONS = {k: v for k, v in OPTIONS.items() if k != "cache"}
 
 
-def jit(fn=None, *, parallel: bool = False, inline: bool = False):
-    """Decorator: ``@jit``, ``@jit(parallel=True)`` or ``@jit(inline=True)``."""
+def jit(fn=None, *, parallel: bool = False, inline: bool = False, wrappers: bool = True):
+    """Decorator: ``@jit``, ``@jit(parallel=True)``, ``@jit(inline=True)`` or
+    ``@jit(wrappers=False)`` (no Python or C entry point is compiled: for a function
+    that only jitted code calls, directly or through its address; Python cannot call
+    it)."""
     opts = dict(OPTIONS)
     if parallel:
         opts["parallel"] = True
     if inline:
         opts["inline"] = "always"
+    if not wrappers:
+        opts["no_cpython_wrapper"] = True
+        opts["no_cfunc_wrapper"] = True
     deco = njit(**opts)
     return deco(fn) if fn is not None else deco
+
+
+# ------------------------------------------------- calls through a machine address
+#
+# Numba compiles a jitted callee into every caller: the callee's code is linked into the
+# caller's module, then optimised and turned into machine code again there, at every
+# level of the call chain.  A parallel routine has four such levels of its own (the
+# parfor body, two wrappers, the routine), so code it calls directly is compiled five
+# times.  ``address_of`` links a function into the one caller that takes its address
+# (cached code needs the link) and returns a ``NativeFunction`` value; ``call_native``
+# calls that value from anywhere, a ``prange`` body included, without linking it again:
+# two compiled copies instead of five.  The call is an ordinary native call (Numba's
+# calling convention, exceptions propagated); only LLVM can no longer inline it.
+
+
+class NativeFunction(types.Type):
+    """The native entry of a jitted function compiled for ``argtypes`` (returning
+    nothing), as a machine address: made by ``address_of`` in jitted code, or passed
+    from Python by an object with this ``_numba_type_`` and an ``address`` attribute."""
+
+    def __init__(self, argtypes):
+        self.argtypes = tuple(argtypes)
+        super().__init__(name=f"NativeFunction{self.argtypes}")
+
+
+@register_model(NativeFunction)
+class _AddressModel(models.PrimitiveModel):
+    def __init__(self, dmm, fe_type):
+        super().__init__(dmm, fe_type, llvm_ir.IntType(64))
+
+
+@unbox(NativeFunction)
+def _unbox_address(typ, obj, c):
+    """A Python object whose ``_numba_type_`` is a ``NativeFunction`` (``kernels.
+    KernelIndex``) passes its ``address`` attribute; an exception there is raised."""
+    value = cgutils.alloca_once_value(c.builder, c.context.get_constant(types.int64, 0))
+    addr = c.pyapi.object_getattr_string(obj, "address")
+    with c.builder.if_then(cgutils.is_not_null(c.builder, addr), likely=True):
+        c.builder.store(c.pyapi.long_as_longlong(addr), value)
+        c.pyapi.decref(addr)
+    return NativeValue(c.builder.load(value), is_error=c.pyapi.c_api_error())
+
+
+def native_call(context, builder, address, argtypes, fromtypes, values):
+    """Lowering helper: call the function at ``address`` (an LLVM i64), compiled by Numba
+    for ``argtypes`` and returning nothing, with ``values`` of ``fromtypes`` (cast to
+    ``argtypes``); an exception it raises is propagated."""
+    values = [context.cast(builder, v, t, to) for v, t, to in zip(values, fromtypes, argtypes)]
+    fnty = context.call_conv.get_function_type(types.none, argtypes)
+    fn = builder.inttoptr(address, fnty.as_pointer())
+    status, _ = context.call_conv.call_function(builder, fn, types.none, argtypes, values)
+    with cgutils.if_unlikely(builder, status.is_error):
+        context.call_conv.return_status_propagate(builder, status)
+
+
+def _address_of_py(fn, *args):
+    return fn
+
+
+def _call_native_py(fn, *args):
+    fn(*args)
+
+
+@intrinsic
+def _address_of(typingctx, fn, *args):
+    argtypes = tuple(args)
+    fn.dispatcher.compile(argtypes)
+    cres = fn.dispatcher.overloads[argtypes]
+
+    def codegen(context, builder, signature, llargs):
+        context.add_linking_libs([cres.library])
+        fnty = context.call_conv.get_function_type(types.none, argtypes)
+        entry = cgutils.get_or_insert_function(builder.module, fnty, cres.fndesc.llvm_func_name)
+        return builder.ptrtoint(entry, llvm_ir.IntType(64))
+
+    return NativeFunction(argtypes)(fn, types.StarArgTuple.from_types(args)), codegen
+
+
+@intrinsic
+def _call_native(typingctx, fn, *args):
+    # the arguments arrive packed by the call, not as a tuple variable, which would
+    # hold (count) a reference to each array in every iteration of a prange loop
+    def codegen(context, builder, signature, llargs):
+        values = cgutils.unpack_tuple(builder, llargs[1], len(args))
+        native_call(context, builder, llargs[0], fn.argtypes, args, values)
+        return context.get_dummy_value()
+
+    return types.none(fn, types.StarArgTuple.from_types(args)), codegen
+
+
+#: ``address_of(fn, *args)``: ``fn`` (a jitted function returning nothing) compiled for
+#: the types of ``args``, as a ``NativeFunction``; ``call_native(at, *args)`` calls it
+#: (arguments cast to the types given to ``address_of``).  Under NUMBA_DISABLE_JIT they
+#: are ``fn`` itself and ``fn(*args)``.
+address_of = _address_of_py if config.DISABLE_JIT else _address_of
+call_native = _call_native_py if config.DISABLE_JIT else _call_native

@@ -12,12 +12,19 @@ scalar functions of ``q = |r| / h >= 0``:
 and the constants ``kappa`` (natural support radius in units of h) and
 ``sigma`` (the 1D normalisation, so that the kernel integrates to one).
 
-Jitted code reaches a shape through the kernel's index ``kid`` in the registry (Numba
-cannot cache code that takes jitted functions as arguments across processes).  One
-jitted helper, ``_with_shapes``, maps an index to the two functions, with one branch
-per kernel; an index with no branch raises ValueError (in jitted code too), never a
-silent default.  ``pair_table`` (what the gradient routines call) goes through it once
-per block of particles.
+Jitted code reaches a kernel through its registry index ``Kernel.kid`` (Numba cannot
+cache code that takes jitted functions as arguments across processes).  The index is a
+``KernelIndex``: an int to Python; to Numba, one type for every kernel, passed as the
+machine address of that kernel's own compiled pair table (``_kernel_table``, compiled
+for the index as a literal).  So a routine is compiled once for all kernels with no
+kernel's code in it, and each kernel's pair table once, when it is first used (both
+cached).  Compiling every kernel into every routine, as before, made each routine's
+first compile twice as long; compiling a routine per kernel made a study of several
+kernels pay for every routine once per kernel.  One function, ``_shapes``, maps an
+index to the two shape functions, straight from ``_KERNEL_LIST``; an index outside
+the registry raises ValueError (in jitted code too), never a silent default.
+``pair_table`` (what the gradient routines call) goes through it once per block of
+particles.
 
 Overriding kappa (the paper's kappa is a parameter) stretches the shape so its
 support becomes ``kappa_new * h`` while it still integrates to one::
@@ -30,21 +37,23 @@ gradient methods take exactly these two numbers.
 ``pair_table`` fills, for a block of particles, the scaled offset and the two shape
 values of every unordered pair ``(b, b + k)`` in one vectorisable loop per offset
 ``k``; the gradient methods read it instead of evaluating the kernel once per ordered
-pair (half the evaluations, and a loop free of the ``kid`` branch that SIMD can run).
+pair (half the evaluations, and a loop that SIMD can run).
 
-To add a kernel, write its two jitted functions, add one ``Kernel`` line to
-``_KERNEL_LIST`` and one branch to ``_with_shapes`` (same position), all in this file;
-tests/test_kernels.py then checks ``pair_table`` for it against ``Kernel.w`` and
-``Kernel.dw``, and tests/reference.py needs its textbook formula.
+To add a kernel, write its two jitted functions and add one ``Kernel`` line to
+``_KERNEL_LIST``, both in this file (its position is its index); tests/test_kernels.py
+then checks ``pair_table`` for it against ``Kernel.w`` and ``Kernel.dw``, and
+tests/reference.py needs its textbook formula.
 """
 from __future__ import annotations
 
 import math
+import operator
 from dataclasses import dataclass
 
-from numba import uint64
+from numba import literally, types, uint64
+from numba.extending import overload
 
-from ._jit import jit
+from ._jit import JIT_OPTIONS, NativeFunction, call_native, jit
 from .util import lookup
 
 __all__ = ["Kernel", "KERNELS", "get_kernel", "pair_table"]
@@ -179,30 +188,67 @@ def _gaussian_dw(q):
     return -2.0 * q * math.exp(-q * q)
 
 
-@jit(inline=True)
-def _with_shapes(kid, use, args):
-    """``use(w, dw, args)`` with the shape functions of the kernel of registry index
-    ``kid``: the one place that maps an index to functions.
+class KernelIndex:
+    """A kernel's registry index as jitted code receives it (``Kernel.kid``).
 
-    One branch per entry of ``_KERNEL_LIST``, in its order; an index without a branch
-    raises ValueError, so a kernel added to the registry but not here fails loudly
-    (tests/test_kernels.py runs ``pair_table`` for every registered kernel) instead of
-    computing another kernel's values.
+    In Python it is the int (``int(k)``, ``operator.index(k)``, ``k == 0``, hashing).
+    Numba types every ``KernelIndex`` alike (``_numba_type_``) and passes it as the
+    machine address of the pair table compiled for this kernel alone (``address``):
+    a routine is compiled once for all kernels, with no kernel's code in it, and each
+    kernel's pair table once, the first time it is used (both are cached).
     """
-    if kid == 0:
-        return use(_cubic_w, _cubic_dw, args)
-    elif kid == 1:
-        return use(_quintic_w, _quintic_dw, args)
-    elif kid == 2:
-        return use(_wendland_c2_w, _wendland_c2_dw, args)
-    elif kid == 3:
-        return use(_wendland_c4_w, _wendland_c4_dw, args)
-    elif kid == 4:
-        return use(_wendland_c6_w, _wendland_c6_dw, args)
-    elif kid == 5:
-        return use(_gaussian_w, _gaussian_dw, args)
-    else:
-        raise ValueError("unknown kernel index: no branch in kernels._with_shapes")
+
+    __slots__ = ("_value", "_address")
+
+    def __init__(self, value: int):
+        self._value = operator.index(value)
+        self._address = 0
+
+    @property
+    def address(self) -> int:
+        """Where ``_kernel_table`` for this kernel alone starts in memory; compiled, or
+        loaded from Numba's cache, on first use (reading it is how to do that ahead of
+        a call, e.g. inside a compile note)."""
+        if not self._address:
+            self._address = _table_address(self._value)
+        return self._address
+
+    @property
+    def loaded(self) -> bool:
+        """Whether this kernel's pair table is compiled or loaded in this process (the
+        first routine call with a kernel not ``loaded`` first spends about 0.5 s
+        compiling its table, or a hundredth of a second loading it from the cache)."""
+        return bool(self._address)
+
+    def __index__(self) -> int:
+        return self._value
+
+    __int__ = __index__
+
+    def __eq__(self, other) -> bool:
+        try:
+            return self._value == operator.index(other)
+        except TypeError:
+            return NotImplemented
+
+    def __hash__(self) -> int:
+        return hash(self._value)
+
+    def __repr__(self) -> str:
+        return f"KernelIndex({self._value})"
+
+    def __reduce__(self):
+        return (KernelIndex, (self._value,))
+
+
+_UNKNOWN = "unknown kernel index: not a position of kernels._KERNEL_LIST"
+
+
+def _shapes(k: int):
+    """``(w, dw)``, the shape functions of the kernel at registry index ``k``, or None
+    for an index outside the registry: the one place that maps an index to functions."""
+    k = operator.index(k)
+    return (_KERNEL_LIST[k].w, _KERNEL_LIST[k].dw) if 0 <= k < len(_KERNEL_LIST) else None
 
 
 @jit(inline=True)
@@ -237,13 +283,95 @@ def _fill_rows(x, h, qscale, c0, c1, kmax, S, Wt, Dt, w, dw, with_w):
                 Wt[row + (b - first)] = wv
 
 
-@jit(inline=True)
-def _use_fill(w, dw, args):
-    x, h, qscale, c0, c1, kmax, S, Wt, Dt, with_w = args
+def _fill(kid, x, h, qscale, c0, c1, kmax, S, Wt, Dt, with_w):
+    """``_fill_rows`` with the shape functions of kernel ``kid``; ValueError for an
+    index outside the registry.  This body runs under NUMBA_DISABLE_JIT; jitted code
+    gets ``_fill_jit``."""
+    shapes = _shapes(kid)
+    if shapes is None:
+        raise ValueError(_UNKNOWN)
+    _fill_rows(x, h, qscale, c0, c1, kmax, S, Wt, Dt, shapes[0], shapes[1], with_w)
+
+
+def _shape_w(k):
+    """The ``w`` of the kernel at registry index ``k``; jitted, for a literal ``k``."""
+    return _shapes(k)[0]
+
+
+def _shape_dw(k):
+    """The ``dw`` of the kernel at registry index ``k``; jitted, for a literal ``k``."""
+    return _shapes(k)[1]
+
+
+def _shape_jit(which):
+    """The overload of ``_shape_w`` (``which`` 0) or ``_shape_dw`` (1): for a literal
+    index, that kernel's function itself, as a value."""
+    def typer(k):
+        if isinstance(k, types.IntegerLiteral) and _shapes(k.literal_value) is not None:
+            fn = _shapes(k.literal_value)[which]
+            return lambda k: fn
+    return typer
+
+
+overload(_shape_w, prefer_literal=True)(_shape_jit(0))
+overload(_shape_dw, prefer_literal=True)(_shape_jit(1))
+
+
+@jit(wrappers=False)
+def _kernel_table(kid, x, h, qscale, c0, c1, kmax, S, Wt, Dt, with_w):
+    """``pair_table`` compiled for one kernel (``kid`` a literal), both ``with_w``
+    variants in it: what a ``KernelIndex`` points at (``_table_address``)."""
+    w = _shape_w(kid)
+    dw = _shape_dw(kid)
     if with_w:
         _fill_rows(x, h, qscale, c0, c1, kmax, S, Wt, Dt, w, dw, True)
     else:
         _fill_rows(x, h, qscale, c0, c1, kmax, S, Wt, Dt, w, dw, False)
+
+
+# The argument types of _kernel_table after kid (a literal, passed as an int64 and not
+# read): Numba's type of every KernelIndex is the address of a function of these.
+_ARRAY = types.Array(types.float64, 1, "C")
+_TABLE_ARGS = (_ARRAY, types.float64, types.float64, types.int64, types.int64, types.int64,
+               _ARRAY, _ARRAY, _ARRAY, types.boolean)
+KernelIndex._numba_type_ = NativeFunction((types.int64, *_TABLE_ARGS))
+
+
+def _table_address(k: int) -> int:
+    """Address of the native code of ``_kernel_table`` for kernel ``k`` (a literal),
+    compiled on first use or loaded from the cache."""
+    sig = (types.IntegerLiteral(k), *_TABLE_ARGS)
+    if sig not in _kernel_table.overloads:
+        _kernel_table.compile(sig)
+    cres = _kernel_table.overloads[sig]
+    return cres.library.get_pointer_to_function(cres.fndesc.llvm_func_name)
+
+
+@overload(_fill, prefer_literal=True, jit_options=JIT_OPTIONS)
+def _fill_jit(kid, x, h, qscale, c0, c1, kmax, S, Wt, Dt, with_w):
+    """Jitted ``_fill``, chosen while typing.
+
+    * a ``KernelIndex``: the kernel's own compiled table, through its address
+      (``call_native``), so the caller holds no kernel's code;
+    * a literal index: ``_kernel_table`` for it, called directly; an index outside the
+      registry raises ValueError when run, as the Python body does;
+    * a plain int: retried as a literal (``literally``).  That works, but Numba re-types
+      such a call every time, so pass ``Kernel.kid``.
+    """
+    if isinstance(kid, NativeFunction):
+        def by_address(kid, x, h, qscale, c0, c1, kmax, S, Wt, Dt, with_w):
+            call_native(kid, 0, x, h, qscale, c0, c1, kmax, S, Wt, Dt, with_w)
+        return by_address
+    if not isinstance(kid, types.IntegerLiteral):
+        return lambda kid, x, h, qscale, c0, c1, kmax, S, Wt, Dt, with_w: literally(kid)
+    if _shapes(kid.literal_value) is None:
+        def unknown(kid, x, h, qscale, c0, c1, kmax, S, Wt, Dt, with_w):
+            raise ValueError(_UNKNOWN)
+        return unknown
+
+    def direct(kid, x, h, qscale, c0, c1, kmax, S, Wt, Dt, with_w):
+        _kernel_table(kid, x, h, qscale, c0, c1, kmax, S, Wt, Dt, with_w)
+    return direct
 
 
 @jit
@@ -254,10 +382,11 @@ def pair_table(kid, x, h, qscale, c0, c1, kmax, S, Wt, Dt, with_w):
     ``S[e] = (x[b] - x[b + k]) / h``, ``Dt[e] = dw(|S[e]| qscale)`` and, if
     ``with_w``, ``Wt[e] = w(|S[e]| qscale)`` for every ``b + k < x.size``: exactly the
     numbers the per-pair formula gives, since ``x_i - x_j = -(x_j - x_i)`` in floating
-    point (x finite, as validated by the API).  The kernel branch is taken once per
-    call, outside the loops.  ValueError for an index with no kernel.
+    point (x finite, as validated by the API).  ``kid`` is ``Kernel.kid``: the kernel is
+    chosen when the call is compiled (``_fill``), not in the loops.  ValueError for an
+    index outside the registry.
     """
-    _with_shapes(kid, _use_fill, (x, h, qscale, c0, c1, kmax, S, Wt, Dt, with_w))
+    _fill(kid, x, h, qscale, c0, c1, kmax, S, Wt, Dt, with_w)
 
 
 @dataclass(frozen=True)
@@ -270,7 +399,8 @@ class Kernel:
     kappa: float
     sigma: float
     note: str
-    kid: int = -1  # registry index (the branch of _with_shapes), set by the registry
+    #: Registry index, a ``KernelIndex`` (what jitted code receives), set by the registry.
+    kid: KernelIndex | int = -1
 
     def scaled(self, kappa: float | None = None) -> tuple[float, float]:
         """Return ``(qscale, norm)`` for support ``kappa * h`` (default: natural)."""
@@ -306,10 +436,10 @@ _KERNEL_LIST = (
                1.0 / (math.sqrt(math.pi) * math.erf(_GAUSS_CUT) - 2.0 * _GAUSS_CUT * _GAUSS_TAIL),
                "exp(-q^2) - exp(-9), cut at q = 3 and renormalised"),
 )
-# Jitted code cannot cache calls through function arguments across processes, so
-# the kernels reach it as an index: _with_shapes branches on it in this order.
+# Jitted code reaches a kernel through its position here, as a KernelIndex (see the
+# module docstring).
 KERNELS: dict[str, Kernel] = {
-    k.name: Kernel(k.name, k.w, k.dw, k.kappa, k.sigma, k.note, kid)
+    k.name: Kernel(k.name, k.w, k.dw, k.kappa, k.sigma, k.note, KernelIndex(kid))
     for kid, k in enumerate(_KERNEL_LIST)
 }
 

@@ -30,8 +30,11 @@ overwrite.
 
 Calling from jitted code: pass integer arguments as variables or ``int64(...)``, not as
 bare constants.  Numba compiles one specialisation of a callee per distinct integer
-literal, so ``solve(..., 0, ...)`` and ``solve(..., -1, ...)`` would compile it twice
-(and its callees with it); ``line_rkp._rkp_finish`` shows the pattern.
+literal, so ``forward(..., 0, ...)`` and ``forward(..., -1, ...)`` would compile it
+twice; ``line_rkp._rkp_finish`` shows the pattern.  ``solve`` and ``inverse`` are
+inlined into their callers (``jit(inline=True)``: they only call ``forward`` and
+``backward``), which spares their callers two more compiled copies of those two
+(about 0.5 s of a cold compile of rk_p).
 """
 from __future__ import annotations
 
@@ -152,14 +155,14 @@ def backward(L, n, cnt, ld, X, xbase, xstride, t1):
             X[xr + q] = t1[q] / L[lrr + q]
 
 
-@jit
+@jit(inline=True)
 def solve(L, n, cnt, ld, B, bbase, unit, X, xbase, xstride, t1):
     """Solve ``(L L^T) x = rhs`` into X: ``forward`` then ``backward``."""
     forward(L, n, cnt, ld, B, bbase, unit, X, xbase, xstride, t1)
     backward(L, n, cnt, ld, X, xbase, xstride, t1)
 
 
-@jit
+@jit(inline=True)
 def inverse(L, n, cnt, ld, V, t1):
     """``V = (L L^T)^-1`` (dense), column by column: ``solve`` with e_col."""
     for col in range(int64(n)):

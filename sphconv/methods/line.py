@@ -21,8 +21,10 @@ a = b = f_j = +0.0 (an exact zero: accumulators start at +0.0 and so never becom
 
 How it runs (performance, not part of the contract)
 ---------------------------------------------------
-Particles are processed in chunks of ``_CHUNK`` (one ``prange`` iteration each, the
-loop of ``_run_chunks``; 512, ``_LIGHT``, for the one-accumulator sph and sph_diff),
+Particles are processed in chunks of ``_CHUNK`` (512, ``_LIGHT``, for the
+one-accumulator sph and sph_diff), one ``prange`` iteration each (the loop of
+``_run_chunks``, which calls the method's chunk function through its address, so that
+the parallel loop's own compiled levels do not compile it again: ``sphconv._jit``),
 split into blocks whose windows have similar extents (``_block_end``).  For a block,
 ``pair_table`` (kernels.py) evaluates s, w and dw once per unordered pair, and the
 pairs are then swept by offset ``d = j - i``: for each d one loop over the block's
@@ -38,7 +40,7 @@ from __future__ import annotations
 import numpy as np
 from numba import int64, prange, uint64
 
-from .._jit import jit
+from .._jit import address_of, call_native, jit
 from ..kernels import pair_table
 from ..statuses import FLAG_FEW, FLAG_ILLCOND, FLAG_SINGULAR
 
@@ -59,7 +61,7 @@ def _few(lo, hi, i, need):
     return hi[i] - lo[i] < need
 
 
-@jit
+@jit(wrappers=False)
 def _hull(lo, hi, i0, i1):
     """``(K, j0, j1, pairs)`` of the block [i0, i1): the largest |j - i| over its windows,
     the hull [j0, j1) of the non-empty windows and their number of pairs; ``K = -1`` if
@@ -88,13 +90,13 @@ def _hull(lo, hi, i0, i1):
     return kmax, j0, j1, pairs
 
 
-@jit
+@jit(wrappers=False)
 def _worth(kmax, pairs, count):
     """Whether sweeping the 2K + 1 offsets of ``count`` particles costs < 3x their pairs."""
     return (2 * kmax + 1) * count <= 3 * pairs + 64
 
 
-@jit
+@jit(wrappers=False)
 def _block_end(lo, hi, i0, c1):
     """End of the block that starts at i0: grow it while ``_worth`` holds."""
     kmax = 0
@@ -111,7 +113,7 @@ def _block_end(lo, hi, i0, c1):
     return i
 
 
-@jit
+@jit(wrappers=False)
 def _block_tables(x, vol, h, kid, qscale, norm, i0, i1, kmax, j0, j1, with_w):
     """Pair table of the block [i0, i1) with hull ``(kmax >= 0, j0, j1)`` (``_hull``).
 
@@ -224,7 +226,7 @@ def _flag(few, singular, illcond):
     return fl
 
 
-@jit
+@jit(wrappers=False)
 def _chunk(n, c, length):
     """``(c0, c1)``: the particles of chunk c of ``length`` particles (the last shorter)."""
     i0 = c * length
@@ -236,9 +238,15 @@ def _run_chunks(chunk, length, x, vol, f, h, kid, qscale, norm, lo, hi, order, c
                 grad, cond, flag):
     """The body of every line routine: ``chunk(<the routine's arguments>, c0, c1)`` for
     each chunk of ``length`` particles, one ``prange`` iteration each (inlined into a
-    ``parallel=True`` routine, which owns the parallel loop)."""
+    ``parallel=True`` routine, which owns the parallel loop).  ``chunk`` is called
+    through its address (``sphconv._jit.address_of``): the same code, compiled twice
+    (itself and in the routine) instead of five times, 1 to 3 s of a cold compile."""
     n = x.size
+    # called through its address (sphconv._jit): compiled once, not again in each of
+    # the parallel loop's own compiled levels
+    at = address_of(chunk, x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit,
+                    grad, cond, flag, int64(0), int64(0))
     for c in prange((n + length - 1) // length):
         c0, c1 = _chunk(n, c, length)
-        chunk(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag,
-              c0, c1)
+        call_native(at, x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad,
+                    cond, flag, c0, c1)

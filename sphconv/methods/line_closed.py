@@ -53,7 +53,7 @@ def _acc_rk1(acc, p, s, a, b, fj, fi):
     acc[p + _R[9]] += fj * bs
 
 
-@jit
+@jit(wrappers=False)
 def _rk1_chunk(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag,
                c0, c1):
     acc = _accumulate(x, vol, f, h, kid, qscale, norm, lo, hi, c0, c1, 10 * _ROW, _acc_rk1,
@@ -142,7 +142,7 @@ def _acc_rk2(acc, p, s, a, b, fj, fi):
     acc[p + _R[15]] += fj * b2
 
 
-@jit
+@jit(wrappers=False)
 def _rk2_chunk(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag,
                c0, c1):
     acc = _accumulate(x, vol, f, h, kid, qscale, norm, lo, hi, c0, c1, 16 * _ROW, _acc_rk2,

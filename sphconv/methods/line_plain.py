@@ -44,7 +44,7 @@ def _acc_sph_diff(acc, p, s, a, b, fj, fi):
     acc[p] += (fj - fi) * b
 
 
-@jit
+@jit(wrappers=False)
 def _finish_plain(acc, c0, c1, h, grad, cond, flag):
     for q in range(uint64(c1 - c0)):
         i = uint64(c0) + q
@@ -53,7 +53,7 @@ def _finish_plain(acc, c0, c1, h, grad, cond, flag):
         flag[i] = FLAG_OK
 
 
-@jit
+@jit(wrappers=False)
 def _sph_chunk(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag,
                c0, c1):
     acc = _accumulate(x, vol, f, h, kid, qscale, norm, lo, hi, c0, c1, _LIGHT, _acc_sph,
@@ -68,7 +68,7 @@ def sph_routine(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad
                 cond_limit, grad, cond, flag)
 
 
-@jit
+@jit(wrappers=False)
 def _sph_diff_chunk(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag,
                     c0, c1):
     acc = _accumulate(x, vol, f, h, kid, qscale, norm, lo, hi, c0, c1, _LIGHT, _acc_sph_diff,
@@ -89,7 +89,7 @@ def _acc_kgc(acc, p, s, a, b, fj, fi):
     acc[p + _R[1]] += (fj - fi) * b
 
 
-@jit
+@jit(wrappers=False)
 def _kgc_chunk(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag,
                c0, c1):
     acc = _accumulate(x, vol, f, h, kid, qscale, norm, lo, hi, c0, c1, 2 * _ROW, _acc_kgc,
@@ -124,7 +124,7 @@ def _acc_cgck(acc, p, s, a, b, fj, fi):
     acc[p + _R[5]] += fj * b
 
 
-@jit
+@jit(wrappers=False)
 def _cgck_chunk(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag,
                 c0, c1):
     acc = _accumulate(x, vol, f, h, kid, qscale, norm, lo, hi, c0, c1, 6 * _ROW, _acc_cgck,

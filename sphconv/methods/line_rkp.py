@@ -15,9 +15,10 @@ field point, ``h dc/dx = -M^-1 T c`` with ``T_mk = (m+k) M_{m+k-1} + D_{m+k}``, 
     h grad = sum_k c_k (G_k + k F_{k-1}) + (h dc_k) F_k
            = c.(G + k F_{k-1}) - c.(T M^-1 F)         (T and M symmetric).
 
-Both solves use one Cholesky factorisation of M (``sphconv.methods.linalg``), run for
-a whole chunk at once.  ``cond`` is the 1-norm condition number of M, from the
-computed inverse; a non-positive pivot is flagged singular (cond = inf).  Order p
+Everything uses one Cholesky factorisation of M (``sphconv.methods.linalg``), run for
+a whole chunk at once: the inverse (for ``cond``, the 1-norm condition number of M),
+whose column 0 is c (the same operations as a solve with e0), and one more solve for
+``M^-1 F``.  A non-positive pivot is flagged singular (cond = inf).  Order p
 reproduces degree p and needs p + 1 neighbours.
 
 Accumulator rows of a chunk (stride ``_ROW``): M_k at k, D_k at nm + k, F_k at
@@ -26,11 +27,11 @@ Accumulator rows of a chunk (stride ``_ROW``): M_k at k, D_k at nm + k, F_k at
 from __future__ import annotations
 
 import numpy as np
-from numba import int64, uint64
+from numba import int64, prange, uint64
 
-from .._jit import jit
+from .._jit import address_of, call_native, jit
 from ..statuses import FLAG_OK
-from .line import _CHUNK, _R, _ROW, _ROWU, _few, _flag, _run_chunks, _sweep_chunk
+from .line import _CHUNK, _R, _ROW, _ROWU, _chunk, _few, _flag, _sweep_chunk
 from .linalg import cholesky, dense_index, inverse, norm1, solve
 
 __all__ = ["rkp_routine"]
@@ -89,9 +90,10 @@ def _hankel_index(nb, base):
 
 
 @jit(inline=True)
-def _hgrad(acc, nm, nb, cnt, cv, dv, hg, t1):
+def _hgrad(acc, nm, nb, cnt, V, dv, hg, t1):
     """``hg = c.(G + k F_{k-1}) - c.(T d)``, ``T_rc = (r+c) M_{r+c-1} + D_{r+c}``, for
-    c = M^-1 e0 in ``cv`` and d = M^-1 F in ``dv`` (rows r)."""
+    c = M^-1 e0, column 0 of the inverse ``V`` (entry r in row r nb), and d = M^-1 F in
+    ``dv`` (rows r)."""
     unb = uint64(nb)
     rm = uint64(0)
     rd = uint64(nm)
@@ -116,26 +118,25 @@ def _hgrad(acc, nm, nb, cnt, cv, dv, hg, t1):
                 for q in range(cnt):
                     t = acc[rk + q] + 0.0
                     t1[q] += t * dv[dc + q]
-        cr = r * _ROWU
+        cr = r * unb * _ROWU
         gr = (rg + r) * _ROWU
         for q in range(cnt):
-            hg[q] += cv[cr + q] * (acc[gr + q] - t1[q])
+            hg[q] += V[cr + q] * (acc[gr + q] - t1[q])
         if r > 0:
             fr = float(r)
             f1 = (rf + r - uint64(1)) * _ROWU
             for q in range(cnt):
-                hg[q] += cv[cr + q] * fr * acc[f1 + q]
+                hg[q] += V[cr + q] * fr * acc[f1 + q]
 
 
-@jit
+@jit(wrappers=False)
 def _rkp_finish(acc, nm, nb, c0, c1, lo, hi, h, cond_limit, grad, cond, flag):
     """Solve the moment systems of the chunk [c0, c1) from its accumulator rows and
     write grad, cond and flag (a particle with a non-positive pivot is carried along
     with NaNs and flagged singular)."""
     cnt = uint64(c1 - c0)
     L = np.zeros(nb * nb * _ROW)  # Cholesky factor, entry (r, c) in row r nb + c
-    V = np.empty(nb * nb * _ROW)  # inverse (for the condition number)
-    cv = np.empty(nb * _ROW)      # c = M^-1 e0
+    V = np.empty(nb * nb * _ROW)  # inverse: the condition number, and c = M^-1 e0
     dv = np.empty(nb * _ROW)      # d = M^-1 F
     w = np.empty(5 * _ROW)
     t1 = w[:_ROW]
@@ -150,9 +151,8 @@ def _rkp_finish(acc, nm, nb, c0, c1, lo, hi, h, cond_limit, grad, cond, flag):
     inverse(L, nb, cnt, _ROW, V, t1)
     norm1(V, dense_index(nb), nb, cnt, _ROW, ninv, t1)
     zero, one = int64(0), int64(1)  # not literals: one compiled solve for every call
-    solve(L, nb, cnt, _ROW, acc, zero, zero, cv, zero, one, t1)           # c = M^-1 e0
     solve(L, nb, cnt, _ROW, acc, int64(2 * nm), -one, dv, zero, one, t1)  # d = M^-1 F
-    _hgrad(acc, nm, nb, cnt, cv, dv, hg, t1)
+    _hgrad(acc, nm, nb, cnt, V, dv, hg, t1)
     for q in range(cnt):
         i = uint64(c0) + q
         ci = nrm[q] * ninv[q] if ok[q] else np.inf
@@ -162,20 +162,33 @@ def _rkp_finish(acc, nm, nb, c0, c1, lo, hi, h, cond_limit, grad, cond, flag):
         grad[i] = hg[q] / h if fl == FLAG_OK else np.nan
 
 
-@jit
+@jit(wrappers=False)
 def _rkp_chunk(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag,
-               c0, c1):
+               c0, c1, finish):
     nb = order + 1
     nm = 2 * order + 1
     acc = np.zeros((2 * nm + 2 * nb) * _ROW)
     tmp = np.empty(6 * _ROW)  # the staged slot values, one row each
     _sweep_chunk(x, vol, f, h, kid, qscale, norm, lo, hi, c0, c1, (acc, tmp), _acc_stage,
                  _flush, order, True)
-    _rkp_finish(acc, nm, nb, c0, c1, lo, hi, h, cond_limit, grad, cond, flag)
+    call_native(finish, acc, nm, nb, c0, c1, lo, hi, h, cond_limit, grad, cond, flag)
 
 
 @jit(parallel=True)
 def rkp_routine(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad, cond, flag):
-    """Reproducing kernel of order p = ``order`` from the (p+1)x(p+1) moment system."""
-    _run_chunks(_rkp_chunk, _CHUNK, x, vol, f, h, kid, qscale, norm, lo, hi, order,
-                cond_limit, grad, cond, flag)
+    """Reproducing kernel of order p = ``order`` from the (p+1)x(p+1) moment system.
+
+    Why not ``line._run_chunks``: the chunk calls its finish (the solver) through an
+    address taken here, so the solver is compiled in two places instead of three (about
+    0.5 s of a cold compile); otherwise the same loop.
+    """
+    n = x.size
+    # x stands for the accumulator array: address_of reads only the argument types
+    finish = address_of(_rkp_finish, x, order, order, int64(0), int64(0), lo, hi, h,
+                        cond_limit, grad, cond, flag)
+    chunk = address_of(_rkp_chunk, x, vol, f, h, kid, qscale, norm, lo, hi, order,
+                       cond_limit, grad, cond, flag, int64(0), int64(0), finish)
+    for c in prange((n + _CHUNK - 1) // _CHUNK):
+        c0, c1 = _chunk(n, c, _CHUNK)
+        call_native(chunk, x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad,
+                    cond, flag, c0, c1, finish)

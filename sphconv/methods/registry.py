@@ -9,8 +9,10 @@ A method is one jitted routine plus the facts the rest of sphconv relies on (its
    * ``x, vol, f``: float64, shape ``(N,)``, C-contiguous: positions (strictly
      increasing for the line engine), volumes (> 0) and field values, all finite;
    * ``h``: float, the smoothing length (> 0);
-   * ``kid, qscale, norm``: int, float, float: the kernel's index in
-     ``sphconv.KERNELS`` and the two numbers of ``Kernel.scaled`` (kernels.py);
+   * ``kid, qscale, norm``: ``Kernel.kid`` (a ``KernelIndex``: the kernel's index in
+     ``sphconv.KERNELS``, which jitted code receives as the address of that kernel's
+     compiled pair table, so a routine is compiled once for every kernel), float,
+     float: the two numbers of ``Kernel.scaled`` (kernels.py);
    * ``lo, hi``: int64, shape ``(N,)``: the neighbour window of each particle,
      ``lo[i] <= j < hi[i]`` (``sphconv.neighbours.windows``), self included;
    * ``order``: int, the polynomial order p of the reproducing-kernel family
