@@ -5,15 +5,18 @@
 Runs the method's first call on a 1000-particle case (as ``benchmarks.worker compile``)
 with Numba's event listeners installed and reports:
 
-* ``first_call_s``: the wall time of the call;
+* ``first_call_s``, ``first_call_cpu_s``: the wall and CPU time of the call (on a
+  shared machine only the CPU time is comparable between runs; every other number here
+  is CPU time too);
 * ``compiles``: every dispatcher compiled during it (``numba:compile`` events), with
   its inclusive time and its time net of the nested compiles it triggered;
-* ``passes``: the compiler passes (``numba:run_pass`` events) summed by pass name over
-  every function, net of nested passes, largest first; the LLVM work of a function
-  (optimisation, machine code) shows under ``NativeLowering`` and, for the top-level
-  routine, in ``finalize_s``, the time after the last pass (object code for the cache);
-* ``llvm_lock_s``, ``compiler_lock_s``: Numba's own timers of the top-level compile
-  (time holding the LLVM lock is time in LLVM).
+* ``passes`` and ``function_passes``: the compiler passes (``numba:run_pass`` events),
+  net of nested passes, summed by pass name, and by pass and function;
+* ``llvm``, ``llvm_total_s``: LLVM's three stages per code library (function passes,
+  module passes after the callees are linked in, machine code): a function linked into
+  a caller is optimised and turned into machine code again in the caller's library,
+  which is where most of a cold compile went before ``sphconv._jit.address_of``;
+* ``llvm_lock_s``, ``compiler_lock_s``: Numba's own timers of the top-level compile.
 
 Measurement only; nothing here is part of sphconv.
 """
@@ -106,8 +109,6 @@ def profile(method: str, kernel: str = "cubic_spline") -> dict:
             ev.data["name"].split(" [")[0], ev.data["qualname"])):
         by_pass[name] += exc
         by_fn_pass[f"{name} {qual}"] += exc
-    last_pass_end = passes.buffer[-1][0] if passes.buffer else float("nan")
-    first_comp_end = comp.buffer[-1][0] if comp.buffer else float("nan")
     timers = {}
     for sig, cres in meth.routine.overloads.items():
         timers = dict(cres.metadata.get("timers", {}))
@@ -123,7 +124,6 @@ def profile(method: str, kernel: str = "cubic_spline") -> dict:
                          for lab in ("function_passes", "module_passes", "machine_code")},
         "function_passes": {k: round(v, 3) for k, v in
                             sorted(by_fn_pass.items(), key=lambda kv: -kv[1]) if v >= 0.05},
-        "finalize_s": round(first_comp_end - last_pass_end, 3),
         "llvm_lock_s": timers.get("llvm_lock"), "compiler_lock_s": timers.get("compiler_lock"),
     }
 

@@ -15,12 +15,11 @@ when that estimate reaches ``PARALLEL_MIN_S``, and the particles fill at least t
 chunks; the threads used are then ``min(numba.get_num_threads(), chunks)``.
 
 Where the numbers come from: ``PAIR_NS`` are one-thread nanoseconds per pair at
-eta = 3 from results/bench (suite ``threads``); they only rank the work of the methods,
-so a CPU twice as fast moves the crossover by a factor of two in N, not the decision's
-direction.  ``PARALLEL_MIN_S`` is the measured crossover of results/bench (suite
-``crossover``: one thread against the default, every method, N from 2^5 to 2^20),
-taken with a margin so that a case near it is at most a few percent slower than the
-better choice; see results/bench/targets.md.
+eta = 3 from results/bench (suite ``threads``, AMD EPYC); they only rank the work of
+the methods, so a CPU twice as fast moves the crossover by a factor of two in N, not
+the decision's direction.  ``PARALLEL_MIN_S``: see its comment; the benchmark suite
+``crossover`` (one thread, all threads and this choice, every method, N from 2^5 to
+2^20) measures where it stands on a given machine.
 """
 from __future__ import annotations
 
@@ -36,8 +35,15 @@ PAIR_NS = {"sph": 2.5, "sph_diff": 2.6, "kgc": 3.0, "cgck": 4.6, "rk0": 6.0, "rk
            "rk2": 7.9, "rk1_solve": 12.0, "rk2_solve": 21.8, "rk3": 32.0, "rk4": 43.8,
            "rk5": 60.0, "rk6": 80.0}
 DEFAULT_PAIR_NS = 10.0
-#: Estimated one-thread time from which an evaluation runs in parallel (the crossover).
-PARALLEL_MIN_S = 2e-4
+#: Estimated one-thread time from which an evaluation runs in parallel.  Not the quiet
+#: machine's crossover (tens of microseconds) but what holds on a shared one: on the
+#: 2-core VM sphconv is developed on, with one core busy elsewhere, every parallel region
+#: shorter than about 8 ms took 8 ms (the woken thread waits for its time slice; the
+#: make paper run of 2026-12-15 before this value: rk2 at N = 2561, eta = 3, 7.6 ms on
+#: 2 threads against 0.1 ms on one).  Twice that stall keeps a parallel evaluation
+#: within 1.2x of one thread even then; below it a quiet machine loses at most the
+#: second core's speed-up, never more than one thread's time.
+PARALLEL_MIN_S = 0.02
 #: Particles per parallel iteration of the routines (the line engine's smaller chunk).
 CHUNK = 256
 

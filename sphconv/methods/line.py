@@ -66,7 +66,7 @@ def _hull(lo, hi, i0, i1):
     """``(K, j0, j1, pairs)`` of the block [i0, i1): the largest |j - i| over its windows,
     the hull [j0, j1) of the non-empty windows and their number of pairs; ``K = -1`` if
     every window is empty.  Branch-free, so that it vectorises."""
-    big = np.iinfo(np.int64).max
+    big = np.iinfo(np.int64).max  # not a module constant: that measured 15% slower sph
     kmax = -1
     j0 = big
     j1 = -1
