@@ -119,9 +119,10 @@ def test_a_slow_first_call_is_announced_with_progress_and_total(monkeypatch):
     assert notes[0].startswith("compiling rk9 (once")
     assert any("still compiling rk9" in n for n in notes[1:-1])
     assert notes[-1].startswith("compiled rk9 in ")
+    before = len(notes)
     with compilenote.first_call(d, "rk9", notify=notes.append):  # warm now: silent
         time.sleep(0.1)
-    assert not any("compiling rk9" in n for n in notes[len(notes) - 1:])
+    assert notes[before:] == []
 
 
 def test_a_quick_first_call_is_silent_and_counts_as_one_off_time(monkeypatch):
