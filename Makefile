@@ -8,6 +8,7 @@ STAMP  := $(VENV)/.installed-stamp
 # pure-Python path of every jitted routine is checked too (RuntimeWarnings of the
 # expected NaN paths are silenced: jitted code, with NumPy's error model, emits none).
 NOJIT_TESTS ?= tests/test_reference.py tests/test_kernels.py tests/test_neighbours.py \
+               tests/test_cells.py tests/test_kernels_nd.py \
                tests/test_linalg.py tests/test_basis.py tests/test_methods.py
 
 .PHONY: install test test-fast test-nojit paper stress bench clean

@@ -1,7 +1,8 @@
 """Run the benchmark suite and write results/bench/ (see benchmarks/__init__.py).
 
     python -m benchmarks.run            # full suite, about 10 minutes on 2 cores
-    python -m benchmarks.run --quick    # CI smoke test, under a minute
+    python -m benchmarks.run --quick    # CI smoke test, under two minutes
+    python -m benchmarks.run --only nd  # the d = 2, 3 suites alone (benchmarks/nd.py)
 """
 from __future__ import annotations
 
@@ -14,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import core, threads_api
+from . import core, nd, threads_api
 
 ALL_METHODS = ["sph", "sph_diff", "kgc", "cgck", "rk1", "rk2", "rk2_solve", "rk4"]
 ETA_SUBSET = ["sph", "kgc", "rk1", "rk2"]
@@ -44,6 +45,7 @@ def full_config() -> dict:
         "overhead_eta": [1.0, 3.0],
         "overhead_budget_s": 0.5,
         "quiet": (0.25, 300.0, 4),
+        "nd": nd.full_config(),
         "out": core.ROOT / "results" / "bench",
     }
 
@@ -72,6 +74,7 @@ def quick_config() -> dict:
         "overhead_eta": [3.0],
         "overhead_budget_s": 0.1,
         "quiet": None,
+        "nd": nd.quick_config(),
         "out": core.ROOT / "results" / "bench" / "quick",
     }
 
@@ -83,7 +86,7 @@ def tiny_config() -> dict:
                n_threads_case=2 ** 9, n_ratio_case=2 ** 9, memory_n=[], compile_methods=[],
                min_repeats=1, budget_s=0.0, min_sample_s=0.0, crossover_n=[2 ** 5, 2 ** 9],
                crossover_budget_s=0.0, paper_budget_s=0.0, paper_stride=100,
-               overhead_n=[2 ** 9], overhead_budget_s=0.0)
+               overhead_n=[2 ** 9], overhead_budget_s=0.0, nd=None)
     return cfg
 
 
@@ -209,23 +212,27 @@ def suite_memory(cfg, log) -> list[dict]:
 # ------------------------------------------------------------------------ run
 
 
-def run_suites(cfg, log=print, subprocesses=True) -> "pandas.DataFrame":
-    """Run every suite of ``cfg``; return the tidy table (one row per measurement)."""
+def run_suites(cfg, log=print, subprocesses=True, only="all") -> "pandas.DataFrame":
+    """Run every suite of ``cfg`` (``only="1d"``: the 1D suites, ``"nd"``: those of
+    benchmarks/nd.py, ``cfg["nd"]``); return the tidy table (one row per measurement)."""
     import pandas as pd
 
     started = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
     load0 = core.load_average()
     t0 = time.perf_counter()
     rows = []
-    rows += suite_ratios(cfg, log)
-    rows += suite_threads(cfg, log)
-    rows += suite_n_sweep(cfg, log)
-    rows += threads_api.suite_crossover(cfg, log)
-    rows += threads_api.suite_paper_threads(cfg, log)
-    rows += threads_api.suite_api_overhead(cfg, log)
-    if subprocesses:
-        rows += suite_memory(cfg, log)
-        rows += suite_compile(cfg, log)
+    if only != "nd":
+        rows += suite_ratios(cfg, log)
+        rows += suite_threads(cfg, log)
+        rows += suite_n_sweep(cfg, log)
+        rows += threads_api.suite_crossover(cfg, log)
+        rows += threads_api.suite_paper_threads(cfg, log)
+        rows += threads_api.suite_api_overhead(cfg, log)
+        if subprocesses:
+            rows += suite_memory(cfg, log)
+            rows += suite_compile(cfg, log)
+    if only != "1d" and cfg.get("nd"):
+        rows += nd.run(cfg["nd"], log, subprocesses)
     info = core.machine_info()
     df = pd.DataFrame(rows)
     for k, v in info.items():
@@ -239,13 +246,19 @@ def run_suites(cfg, log=print, subprocesses=True) -> "pandas.DataFrame":
 
 
 def write(df, out: Path, log=print) -> None:
-    from . import report
+    from . import report, report_nd
 
     out.mkdir(parents=True, exist_ok=True)
     df.to_csv(out / "bench.csv", index=False)
     df.to_parquet(out / "bench.parquet", index=False)
-    report.figures(df, out)
-    (out / "targets.md").write_text(report.targets_markdown(df))
+    one_d = df[~df.suite.isin(nd.SUITES)]
+    if len(one_d):
+        report.figures(one_d, out)
+    report_nd.figures(df, out, report._save)
+    (out / "targets.md").write_text(report_nd.document(df, report.targets_markdown))
+    detail = report_nd.detail_markdown(df)
+    if detail:
+        (out / "nd.md").write_text(detail)
     log(f"wrote {out}/bench.csv, bench.parquet, targets.md and figures")
 
 
@@ -254,14 +267,24 @@ def main(argv=None) -> int:
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="small sizes, under a minute (CI)")
     ap.add_argument("--out", type=Path, default=None, help="output directory")
+    ap.add_argument("--only", choices=("all", "1d", "nd"), default="all",
+                    help="run only the 1D suites or only the d = 2, 3 ones (the rows of "
+                         "the others are kept from OUT/bench.parquet)")
+    ap.add_argument("--nd", action="append", default=[], metavar="KEY=JSON",
+                    help="override a key of the nd config (benchmarks/nd.py), e.g. --nd "
+                         "'dims=[3]' --nd 'etas=[2.0]'; repeatable")
     args = ap.parse_args(argv)
     cfg = quick_config() if args.quick else full_config()
+    if args.nd:
+        cfg["nd"] = nd.override(cfg["nd"], args.nd)
     out = args.out or cfg["out"]
 
     def log(msg):
         print(msg, flush=True)
 
-    df = run_suites(cfg, log)
+    df = run_suites(cfg, log, only=args.only)
+    if args.only != "all":
+        df = nd.merge_previous(df, out, log)
     write(df, out, log)
     return 0
 

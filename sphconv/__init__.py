@@ -11,8 +11,9 @@ from .kernels import KERNELS, get_kernel
 from .methods import METHODS, get_method
 from .neighbours import windows
 from .particles import LAYOUTS, make_particles
+from .particles_nd import LAYOUTS_ND
 
 __version__ = "0.1.0"
 __all__ = ["gradient", "prepare", "run_prepared", "Prepared", "GradientResult",
            "DEFAULT_COND_LIMIT", "KERNELS", "get_kernel", "METHODS", "get_method", "windows",
-           "LAYOUTS", "make_particles"]
+           "LAYOUTS", "LAYOUTS_ND", "make_particles"]

@@ -22,8 +22,18 @@ routine (see ``prepare`` for an example):
 
 ``bind`` goes one step further for a timing loop: it validates and allocates once and
 returns a zero-argument call that only runs the routine.  ``evaluate_into`` is the one
-place that calls a routine (``Method.routine``, with its 14 plain arguments); everything
-in sphconv and benchmarks/ goes through it.
+place that calls a routine (``_run``: ``Method.routine`` of the line engine with its 14
+plain arguments; ``_run_nd``: ``Method.nd_routine`` of the cells engine with its 17);
+everything in sphconv and benchmarks/ goes through it.
+
+Two and three dimensions
+------------------------
+x of shape (N, d), d = 1, 2, 3, runs on the cells engine (``sphconv.api_nd``: a cell
+list instead of windows, ``Prepared`` becomes ``api_nd.PreparedND``); ``grad`` then has
+shape (N, d), or (N, m, d) for m fields given as f of shape (N, m).  x of shape (N,)
+stays on the line engine unless the method has no line routine (``rk1_ig``,
+``rk2_ig``) or f has m columns; such calls run on the cells engine with d = 1 and keep
+the 1D result shapes, (N,) or (N, m).
 """
 from __future__ import annotations
 
@@ -34,7 +44,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from .checks import first_nonfinite, flag_overflow, scan_particles
+from .checks import first_nonfinite, flag_overflow, flag_overflow_rows, scan_particles
 from .compilenote import first_call, is_warm
 from .kernels import Kernel, get_kernel
 from .methods import Method, get_method
@@ -58,9 +68,10 @@ class GradientResult:
 
     Attributes
     ----------
-    grad : ndarray of float64, shape (n,)
-        The gradient at every particle; NaN where ``flag != 0`` (unless a singular
-        policy of a study filled it in, which that study counts).
+    grad : ndarray of float64, shape (n,), (n, d) or (n, m, d)
+        The gradient at every particle (shapes: module docstring); NaN where
+        ``flag != 0`` (unless a singular policy of a study filled it in, which that study
+        counts).
     cond : ndarray of float64, shape (n,)
         Scaled condition number of the particle's correction (NaN for methods that
         invert nothing).
@@ -70,14 +81,16 @@ class GradientResult:
     n_neighbours : ndarray of int64, shape (n,)
         Neighbours of each particle, the particle itself included (read-only; computed
         on first access from ``neighbours`` and shared by every result on them).
-    neighbours : Windows
-        The neighbour structure the evaluation used.
+    neighbours : Windows or CellList
+        The neighbour structure the evaluation used (``CellList`` on the cells engine).
     """
 
     grad: np.ndarray
     cond: np.ndarray
     flag: np.ndarray
     neighbours: "Windows"
+    #: Internal: the cells engine's buffers ``(grad3, f_cells)`` (None on the line engine).
+    work: tuple | None = None
 
     @property
     def n_neighbours(self) -> np.ndarray:
@@ -99,8 +112,8 @@ class Windows:
     """Neighbour structure of sorted 1D particles: the neighbours of particle i are the
     contiguous window ``lo[i] <= j < hi[i]`` (see ``sphconv.neighbours``).
 
-    A d-dimensional neighbour structure (a cell list) would be a sibling of this class
-    with the same ``n_neighbours`` and ``n_pairs``, read by the routines of its engine.
+    The d-dimensional sibling is ``sphconv.neighbours.cells.CellList``, with the same
+    ``n_neighbours`` and ``n_pairs``, read by the routines of the cells engine.
 
     Attributes
     ----------
@@ -174,6 +187,22 @@ class Prepared:
     def n(self) -> int:
         """Number of particles."""
         return int(self.x.size)
+
+    @property
+    def pairs_estimate(self) -> int:
+        """Pairs an evaluation visits (exact here), for the threads choice."""
+        return self.neighbours.n_pairs
+
+    @functools.cached_property
+    def as_nd(self):
+        """These particles on the cells engine (``sphconv.api_nd``), as x of shape (n, 1):
+        what a method without a line routine, or a field of shape (n, m), runs on.
+        Results keep the 1D shapes."""
+        from .api_nd import prepare_nd
+
+        return prepare_nd(self.x, self.volume, self.h, self.kernel.name,
+                          None if self.kappa == self.kernel.kappa else self.kappa,
+                          shape_1d=True)
 
     def new_result(self) -> GradientResult:
         """Output arrays for one evaluation (uninitialised; every routine writes all of them)."""
@@ -285,6 +314,10 @@ def prepare(x, volume, h, kernel="cubic_spline", kappa=None) -> Prepared:
     >>> bool(np.array_equal(res.grad, grads["rk2", "sin"]))
     True
     """
+    if np.ndim(x) >= 2:  # (N, d); more axes get api_nd's message naming the shapes
+        from .api_nd import prepare_nd
+
+        return prepare_nd(x, volume, h, kernel, kappa)
     x = _array("x", x)
     if x.size == 0:
         raise ValueError("x is empty; give at least one particle")
@@ -309,12 +342,14 @@ def evaluate_into(prepared: Prepared, method: Method, f: np.ndarray, cond_limit:
     shape (n,) (``bind`` and ``run_prepared`` check it), ``out`` a ``GradientResult`` of
     ``prepared.new_result()``; ``out.grad``, ``out.cond`` and ``out.flag`` are overwritten.
     """
-    routine = method.routine
+    nd = out.work is not None
+    routine = method.nd_routine if nd else method.routine
+    run = _run_nd if nd else _run
     if not is_warm(routine):  # the first call in this process: compiles, or loads the cache
         with first_call(routine, f"{method.name} ({routine.__name__})"):
-            _run(prepared, routine, method.order, f, cond_limit, out)
+            run(prepared, routine, method.order, f, cond_limit, out)
         return
-    _run(prepared, routine, method.order, f, cond_limit, out)
+    run(prepared, routine, method.order, f, cond_limit, out)
 
 
 def _run(prepared, routine, order, f, cond_limit, out):
@@ -322,6 +357,22 @@ def _run(prepared, routine, order, f, cond_limit, out):
     routine(prepared.x, prepared.volume, f, prepared.h, prepared.kernel.kid, prepared.qscale,
             prepared.norm, w.lo, w.hi, order, float(cond_limit), out.grad, out.cond, out.flag)
     flag_overflow(out.grad, out.flag)  # what no flag explains yet: an overflowed sum
+
+
+def _run_nd(prepared, routine, order, f, cond_limit, out):
+    """The cells engine (``sphconv.api_nd``): f (n, m) in the caller's order is gathered
+    into cell order, the results are written in the caller's order."""
+    from .api_nd import take_rows
+    from .methods.cells_rk import rk_tables
+
+    grad3, fs = out.work
+    cl = prepared.neighbours
+    take_rows(f, cl.order, fs)
+    routine(prepared.x, prepared.volume, fs, prepared.h, prepared.kernel.sid, prepared.qscale,
+            prepared.norm, prepared.radius, cl.start, cl.shape, order,
+            rk_tables(prepared.dim, order), float(cond_limit), cl.order, grad3, out.cond,
+            out.flag)
+    flag_overflow_rows(grad3.reshape(prepared.n, -1), out.flag)
 
 
 class BoundCall:
@@ -338,7 +389,7 @@ class BoundCall:
     def __init__(self, prepared, method, f, cond_limit, result):
         self.prepared, self.method, self.f = prepared, method, f
         self.cond_limit, self.result = cond_limit, result
-        self.threads = threads_for(method.name, prepared.n, prepared.neighbours.n_pairs)
+        self.threads = threads_for(method.name, prepared.n, prepared.pairs_estimate)
 
     def __call__(self) -> None:
         if self.threads < numba.get_num_threads():
@@ -360,6 +411,12 @@ def bind(method, prepared: Prepared, f, cond_limit=DEFAULT_COND_LIMIT, out=None)
     """
     meth = get_method(method)
     _positive_number("cond_limit", cond_limit, finite=False)
+    if isinstance(prepared, Prepared) and (meth.routine is None or np.ndim(f) == 2):
+        prepared = prepared.as_nd
+    if not isinstance(prepared, Prepared):
+        from .api_nd import bind_nd
+
+        return bind_nd(meth, prepared, f, float(cond_limit), out)
     f = _array("f", f, prepared.n)
     _finite("f", f)
     if out is None:
@@ -393,10 +450,14 @@ def gradient(method, x, volume, f, h, kernel="cubic_spline", kappa=None,
     ----------
     method : str
         A name of ``sphconv.METHODS`` (``sphconv list`` prints them).
-    x, volume : array_like, shape (n,)
-        Positions (strictly increasing) and volumes (positive), as in ``prepare``.
-    f : array_like, shape (n,)
-        Field values at the particles, finite.
+    x : array_like, shape (n,) or (n, d)
+        Positions: strictly increasing in 1D (as in ``prepare``); any finite
+        positions in d = 1, 2, 3 dimensions (``sphconv.api_nd``).
+    volume : array_like, shape (n,)
+        Volumes, positive.
+    f : array_like, shape (n,) or (n, m)
+        Field values at the particles, finite; m columns are m fields, all served by
+        one factorisation per particle.
     h, kernel, kappa
         Smoothing length, kernel name and support in units of ``h``, as in ``prepare``.
     cond_limit : float, optional
@@ -406,7 +467,9 @@ def gradient(method, x, volume, f, h, kernel="cubic_spline", kappa=None,
     Returns
     -------
     GradientResult
-        ``grad``, ``cond``, ``flag`` and ``n_neighbours``, each of shape (n,).
+        ``grad`` of shape (n,) for 1D x, (n, d) for x of shape (n, d), with an axis of m
+        after n for f of shape (n, m); ``cond``, ``flag`` and ``n_neighbours`` of
+        shape (n,).
 
     Raises
     ------
@@ -419,7 +482,9 @@ def gradient(method, x, volume, f, h, kernel="cubic_spline", kappa=None,
     --------
     prepare, run_prepared : the same in two steps, to reuse the particles.
     """
-    get_method(method)
+    meth = get_method(method)
     _positive_number("cond_limit", cond_limit, finite=False)
     prepared = prepare(x, volume, h, kernel, kappa)
+    if isinstance(prepared, Prepared) and (meth.routine is None or np.ndim(f) == 2):
+        prepared = prepared.as_nd
     return run_prepared(method, prepared, f, cond_limit)

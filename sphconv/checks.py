@@ -12,7 +12,7 @@ import numpy as np
 
 from ._jit import jit
 
-__all__ = ["scan_particles", "first_nonfinite", "flag_overflow"]
+__all__ = ["scan_particles", "first_nonfinite", "flag_overflow", "flag_overflow_rows"]
 
 
 @jit
@@ -75,3 +75,29 @@ def flag_overflow(grad: np.ndarray, flag: np.ndarray) -> int:
     from .statuses import FLAG_OVERFLOW
 
     return int(_flag_overflow(grad, flag, FLAG_OVERFLOW))
+
+
+@jit
+def _flag_overflow_rows(grad, flag, code):
+    n = 0
+    for i in range(grad.shape[0]):
+        if flag[i] != 0:
+            continue
+        bad = False
+        for e in range(grad.shape[1]):
+            bad |= not np.isfinite(grad[i, e])
+        if bad:
+            flag[i] = code
+            for e in range(grad.shape[1]):
+                grad[i, e] = np.nan
+            n += 1
+    return n
+
+
+def flag_overflow_rows(grad: np.ndarray, flag: np.ndarray) -> int:
+    """``flag_overflow`` for a gradient with several values per particle (``grad`` of
+    shape (n, k), one row per particle): a row with any non-finite value is flagged and
+    set to NaN whole."""
+    from .statuses import FLAG_OVERFLOW
+
+    return int(_flag_overflow_rows(grad, flag, FLAG_OVERFLOW))

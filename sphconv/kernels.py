@@ -54,6 +54,7 @@ from numba import literally, types, uint64
 from numba.extending import overload
 
 from ._jit import JIT_OPTIONS, NativeFunction, call_native, jit
+from .kernels_nd import AddressIndex, ShapeIndex, for_dim, literal_address
 from .util import lookup
 
 __all__ = ["Kernel", "KERNELS", "get_kernel", "pair_table"]
@@ -188,57 +189,22 @@ def _gaussian_dw(q):
     return -2.0 * q * math.exp(-q * q)
 
 
-class KernelIndex:
+class KernelIndex(AddressIndex):
     """A kernel's registry index as jitted code receives it (``Kernel.kid``).
 
     In Python it is the int (``int(k)``, ``operator.index(k)``, ``k == 0``, hashing).
     Numba types every ``KernelIndex`` alike (``_numba_type_``) and passes it as the
     machine address of the pair table compiled for this kernel alone (``address``):
     a routine is compiled once for all kernels, with no kernel's code in it, and each
-    kernel's pair table once, the first time it is used (both are cached).
+    kernel's pair table once, the first time it is used (both are cached).  The first
+    routine call with a kernel not ``loaded`` spends about 0.5 s compiling its table,
+    or a hundredth of a second loading it from the cache.
     """
 
-    __slots__ = ("_value", "_address")
+    __slots__ = ()
 
-    def __init__(self, value: int):
-        self._value = operator.index(value)
-        self._address = 0
-
-    @property
-    def address(self) -> int:
-        """Where ``_kernel_table`` for this kernel alone starts in memory; compiled, or
-        loaded from Numba's cache, on first use (reading it is how to do that ahead of
-        a call, e.g. inside a compile note)."""
-        if not self._address:
-            self._address = _table_address(self._value)
-        return self._address
-
-    @property
-    def loaded(self) -> bool:
-        """Whether this kernel's pair table is compiled or loaded in this process (the
-        first routine call with a kernel not ``loaded`` first spends about 0.5 s
-        compiling its table, or a hundredth of a second loading it from the cache)."""
-        return bool(self._address)
-
-    def __index__(self) -> int:
-        return self._value
-
-    __int__ = __index__
-
-    def __eq__(self, other) -> bool:
-        try:
-            return self._value == operator.index(other)
-        except TypeError:
-            return NotImplemented
-
-    def __hash__(self) -> int:
-        return hash(self._value)
-
-    def __repr__(self) -> str:
-        return f"KernelIndex({self._value})"
-
-    def __reduce__(self):
-        return (KernelIndex, (self._value,))
+    def _compile_address(self) -> int:
+        return _table_address(self._value)
 
 
 _UNKNOWN = "unknown kernel index: not a position of kernels._KERNEL_LIST"
@@ -340,11 +306,7 @@ KernelIndex._numba_type_ = NativeFunction((types.int64, *_TABLE_ARGS))
 def _table_address(k: int) -> int:
     """Address of the native code of ``_kernel_table`` for kernel ``k`` (a literal),
     compiled on first use or loaded from the cache."""
-    sig = (types.IntegerLiteral(k), *_TABLE_ARGS)
-    if sig not in _kernel_table.overloads:
-        _kernel_table.compile(sig)
-    cres = _kernel_table.overloads[sig]
-    return cres.library.get_pointer_to_function(cres.fndesc.llvm_func_name)
+    return literal_address(_kernel_table, k, _TABLE_ARGS)
 
 
 @overload(_fill, prefer_literal=True, jit_options=JIT_OPTIONS)
@@ -401,13 +363,39 @@ class Kernel:
     note: str
     #: Registry index, a ``KernelIndex`` (what jitted code receives), set by the registry.
     kid: KernelIndex | int = -1
+    #: Spatial dimension of ``w``, ``dw`` and ``sigma`` (``for_dim``; 1 in the registry).
+    dim: int = 1
+    #: The shape's index for the cells engine, a ``kernels_nd.ShapeIndex``.
+    sid: ShapeIndex | int = -1
 
     def scaled(self, kappa: float | None = None) -> tuple[float, float]:
-        """Return ``(qscale, norm)`` for support ``kappa * h`` (default: natural)."""
+        """Return ``(qscale, norm)`` for support ``kappa * h`` (default: natural):
+        ``(s, sigma s^dim)`` with ``s = kappa_natural / kappa``."""
         if kappa is None:
             return 1.0, self.sigma
         s = self.kappa / float(kappa)
-        return s, self.sigma * s
+        return s, self.sigma * s ** self.dim
+
+    def for_dim(self, d: int) -> "Kernel":
+        """This kernel in ``d`` dimensions (``sphconv.kernels_nd``): its d-dimensional
+        normalisation, and for the Wendland kernels their d >= 2 shape."""
+        return for_dim(self, d)
+
+    def value_nd(self, r, h, kappa=None) -> float:
+        """W(r, h) for an offset vector ``r`` of length ``dim``, in plain Python (slow)."""
+        s, norm = self.scaled(kappa)
+        dist = math.sqrt(sum(float(c) * float(c) for c in r))
+        return norm / h ** self.dim * self.w(dist / h * s)
+
+    def gradient_nd(self, r, h, kappa=None):
+        """grad W(r, h) with respect to the first particle's position (r = x_i - x_j),
+        a list of ``dim`` floats, zero at r = 0; plain Python (slow)."""
+        s, norm = self.scaled(kappa)
+        dist = math.sqrt(sum(float(c) * float(c) for c in r))
+        if dist == 0.0:
+            return [0.0] * len(r)
+        g = norm * s / h ** (self.dim + 1) * self.dw(dist / h * s)
+        return [g * float(c) / dist for c in r]
 
     def value(self, r, h, kappa=None):
         """W(r, h) in plain Python (slow; for tests and plots)."""
@@ -439,7 +427,8 @@ _KERNEL_LIST = (
 # Jitted code reaches a kernel through its position here, as a KernelIndex (see the
 # module docstring).
 KERNELS: dict[str, Kernel] = {
-    k.name: Kernel(k.name, k.w, k.dw, k.kappa, k.sigma, k.note, KernelIndex(kid))
+    k.name: Kernel(k.name, k.w, k.dw, k.kappa, k.sigma, k.note, KernelIndex(kid), 1,
+                   ShapeIndex(kid))
     for kid, k in enumerate(_KERNEL_LIST)
 }
 

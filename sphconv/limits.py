@@ -15,7 +15,8 @@ No imports from sphconv: every module may use these.
 """
 from __future__ import annotations
 
-__all__ = ["MAX_STUDY_BYTES", "MAX_ROWS", "MAX_INTERVALS", "MAX_DX_LEVELS", "MAX_REPEATS",
+__all__ = ["MAX_STUDY_BYTES", "MAX_ROWS", "MAX_INTERVALS", "MAX_PARTICLES", "MAX_DX_LEVELS",
+           "MAX_REPEATS",
            "MAX_BUDGET_S", "MAX_DEGREE", "MAX_WORKERS", "MAX_RETRIES", "MAX_SEED"]
 
 #: A study file larger than this (4 MiB) is refused before it is parsed; the paper's
@@ -27,6 +28,10 @@ MAX_ROWS = 100_000
 #: Intervals N = (b - a) / dx of one case (the particles number N or N + 1): 2^31, so
 #: that a count always fits in 32 bits; 2^31 particles need about 240 GB.
 MAX_INTERVALS = 2**31
+#: Particles of one case in d = 2 or 3, the product of the per-axis counts (each axis is
+#: also held to MAX_INTERVALS): the same 2^31, so that a particle index fits in 32 bits
+#: as in 1D; 2^31 particles in 3D need 51 GB for their positions alone.
+MAX_PARTICLES = 2**31
 #: Levels of one ``dx = { start, ratio, levels }`` rule: 100 halvings of a spacing
 #: pass every float64 spacing a case can use (:data:`MAX_INTERVALS` stops them first).
 MAX_DX_LEVELS = 100

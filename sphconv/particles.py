@@ -19,6 +19,10 @@ Contract
 Volumes: ``volumes="uniform"`` gives V_j = dx (the paper's dx_j; on nodes the sum is
 (N + 1) dx = b - a + dx); ``"voronoi"`` gives half-gaps clipped to [a, b], which sum
 to b - a exactly.  The default is uniform on nodes and cells and voronoi otherwise.
+``"shepard"`` gives ``1 / sum_j W_ij`` (the inverse number density; needs ``h``).
+
+Particles in a box in 2D and 3D (``dim=2`` or ``3``) have a registry of their own:
+:mod:`sphconv.particles_nd`.
 
 Adding a layout
 ---------------
@@ -373,9 +377,16 @@ def _voronoi(x, a, b):
     return np.diff(edges)
 
 
-def make_particles(layout: str, a: float, b: float, dx: float, *, seed: int = 0,
-                   volumes: str | None = None, **params) -> tuple[np.ndarray, np.ndarray]:
+def make_particles(layout: str, a: float, b: float, dx: float, *, dim: int = 1, seed: int = 0,
+                   volumes: str | None = None, h: float | None = None,
+                   kernel: str = "cubic_spline", kappa: float | None = None,
+                   **params) -> tuple[np.ndarray, np.ndarray]:
     """Build particle positions and volumes (see the module docstring).
+
+    ``dim`` in (2, 3) builds particles in a box instead, with ``a`` and ``b`` numbers or
+    one per axis, ``x`` of shape (N, dim), the layouts of
+    :data:`sphconv.particles_nd.LAYOUTS_ND` and volumes uniform or shepard: see
+    :mod:`sphconv.particles_nd`.  What follows is ``dim=1``.
 
     Parameters
     ----------
@@ -388,8 +399,10 @@ def make_particles(layout: str, a: float, b: float, dx: float, *, seed: int = 0,
         :data:`sphconv.limits.MAX_INTERVALS` (see :func:`n_intervals`).
     seed : int, optional
         Seed of the random layouts (ignored by the others), a whole number >= 0.
-    volumes : {"uniform", "voronoi"}, optional
-        Default: uniform on nodes and cells, voronoi otherwise.
+    volumes : {"uniform", "voronoi", "shepard"}, optional
+        Default: uniform on nodes and cells, voronoi otherwise.  ``"shepard"``: ``1 /
+        sum_j W_ij`` (:func:`sphconv.particles_nd.shepard_volumes`) with smoothing
+        length ``h`` (required), ``kernel`` and ``kappa``, which the other rules refuse.
     **params
         The layout's parameters (e.g. ``jitter=0.3``, ``ratio=1.1``); missing ones take
         their defaults, unknown ones raise.
@@ -405,25 +418,28 @@ def make_particles(layout: str, a: float, b: float, dx: float, *, seed: int = 0,
         Naming the argument and what is allowed; every argument is checked before
         anything is built.
     """
-    entry = get_layout(layout)
+    from . import particles_nd  # it imports this module
+    if particles_nd.check_dim(dim) > 1:
+        return particles_nd.make_particles_nd(layout, a, b, dx, dim=dim, seed=seed,
+                                              volumes=volumes, h=h, kernel=kernel,
+                                              kappa=kappa, **params)
+    entry = particles_nd.layout_for(layout, 1)
     n = n_intervals(a, b, dx)
     a, b, dx = float(a), float(b), float(dx)
     checked = entry.check_params(params)
     entry.check_size(n, checked)
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ValueError(f"seed must be a whole number >= 0; got {seed!r}")
-    if volumes is None:
-        volumes = "uniform" if entry.uniform_volumes else "voronoi"
-    rules = ("uniform", "voronoi")
-    if not isinstance(volumes, str) or volumes not in rules:
-        raise ValueError(f"volumes must be 'uniform' or 'voronoi' (or None: the layout's "
-                         f"default); got {volumes!r}{did_you_mean(volumes, rules)}")
+    volumes = particles_nd.check_volumes(
+        volumes, 1, "uniform" if entry.uniform_volumes else "voronoi", h, kernel, kappa)
     rng = np.random.default_rng(seed)
     x = np.ascontiguousarray(entry.build(a, b, n, dx, rng, **checked), dtype=np.float64)
     if np.any(np.diff(x) <= 0):
         raise ValueError(f"layout {layout!r} produced coincident or unsorted particles")
     if volumes == "uniform":
         vol = np.full(x.size, float(dx))
-    else:
+    elif volumes == "voronoi":
         vol = _voronoi(x, a, b)
+    else:
+        vol = particles_nd.shepard_volumes(x, h, kernel, kappa)
     return x, vol

@@ -36,8 +36,10 @@ def check_policy(policy: str, method: str) -> str | None:
     """Return None if ``policy`` applies to ``method``, else the reason it does not."""
     if policy not in POLICIES:
         return f"unknown singular policy {policy!r}; allowed: {', '.join(POLICIES)}"
-    if policy == "lstsq" and not METHODS[method].name.startswith("rk"):
-        return f"the 'lstsq' policy needs a reproducing kernel (rk*), not {method!r}"
+    if policy == "lstsq" and (not METHODS[method].name.startswith("rk")
+                              or METHODS[method].routine is None):
+        return (f"the 'lstsq' policy needs a reproducing kernel rk_p on the line engine, "
+                f"not {method!r}")
     return None
 
 

@@ -335,6 +335,20 @@ def rk_value_and_gradient(P, X, nb, p, kname, kappa, drop_shift=False):
     return u, du, mat
 
 
+def ig_gradient(P, i, nb, p, kname, kappa):
+    """The implicit gradient of order p (moving least squares, NOTES-nd.md) at particle i:
+    fit f_j ~ sum_k a_k t_j^k with t_j = (x_j - x_i) / h, weighted by V_j W_ij, i.e.
+    M a = sum_j V_j W_ij t_j^k f_j with M_kl = sum_j V_j W_ij t_j^(k+l); the gradient is
+    a_1 / h.  Returns ``(grad, M)``."""
+    t = {j: (P.x[j] - P.x[i]) / P.h for j in nb}
+    w = {j: kernel_w(kname, P.x[i] - P.x[j], P.h, kappa, P.exact) for j in nb}
+    n = p + 1
+    mat = [[sum(P.v[j] * w[j] * t[j] ** (a + b) for j in nb) for b in range(n)]
+           for a in range(n)]
+    rhs = [sum(P.v[j] * w[j] * t[j] ** a * P.f[j] for j in nb) for a in range(n)]
+    return _solve(mat, rhs)[1] / P.h, mat
+
+
 def rk_value(P, X, nb, p, kname, kappa):
     return rk_value_and_gradient(P, X, nb, p, kname, kappa)[0]
 
@@ -379,7 +393,7 @@ def rk_order(method):
 
 
 REFERENCE_METHODS = ("sph", "sph_diff", "kgc", "cgck", "rk1", "rk2", "rk0", "rk1_solve",
-                     "rk2_solve", "rk3", "rk4", "rk5", "rk6")
+                     "rk2_solve", "rk3", "rk4", "rk5", "rk6", "rk1_ig", "rk2_ig")
 
 
 def reference_gradient(method, x, vol, f, h, kernel="cubic_spline", kappa=None,
@@ -389,7 +403,8 @@ def reference_gradient(method, x, vol, f, h, kernel="cubic_spline", kappa=None,
     ``f`` is an array of values or a callable (see ``_Particles``).
     Returns ``(grad, cond, n_neighbours)``: lists (mpf if ``exact``), grad NaN where
     there are fewer neighbours than the method needs.  ``cond`` is the 1-norm condition
-    number of the moment matrix in t = r/h for the reproducing kernels, 1/|A| for kgc
+    number of the moment matrix in t = r/h for the reproducing kernels (and the implicit
+    gradients rk1_ig, rk2_ig), 1/|A| for kgc
     (A = 1/L), max(1/|A|, 1/M0) for cgck, NaN for sph and sph_diff (as documented in
     sphconv.methods).
     """
@@ -416,8 +431,11 @@ def reference_gradient(method, x, vol, f, h, kernel="cubic_spline", kappa=None,
             cond = max(1 / abs(float(a)), 1 / float(m0))
         else:
             try:
-                _, g, mat = rk_value_and_gradient(P, P.x[i], nb, rk_order(method), kernel,
-                                                  kappa)
+                if method.endswith("_ig"):
+                    g, mat = ig_gradient(P, i, nb, rk_order(method), kernel, kappa)
+                else:
+                    _, g, mat = rk_value_and_gradient(P, P.x[i], nb, rk_order(method),
+                                                      kernel, kappa)
             except (np.linalg.LinAlgError, ZeroDivisionError):
                 grads.append(_nan(exact))
                 conds.append(float("inf"))

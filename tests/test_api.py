@@ -94,6 +94,13 @@ def test_bad_cond_limit(case, cond_limit):
 def test_non_1d_arrays(case, name):
     x, vol, f, h = case
     arr = {"x": x, "volume": vol, "f": f}[name]
+    if name == "x":  # a 2D x is a d-dimensional particle set (api_nd): (1, n) has d = n
+        _bad(case, rf"x must have shape \(N,\) or \(N, d\) with d = 1, 2 or 3; got shape "
+             rf"\(1, {x.size}\)", x=arr[None, :])
+        return
+    if name == "f":  # a 2D f is m fields at once: (n, 1) is fine, (1, n) is not
+        _bad(case, rf"f must have shape \({x.size},\) or \({x.size}, m\)", f=arr[None, :])
+        return
     _bad(case, rf"{name} must be a 1D array; got shape \(1, {x.size}\)", **{name: arr[None, :]})
     _bad(case, rf"{name} must be a 1D array; got shape \({x.size}, 1\)", **{name: arr[:, None]})
 
@@ -208,16 +215,17 @@ def test_bind_call_rewrites_its_result_and_bind_validates(case):
 
 
 def test_evaluate_into_is_the_only_caller_of_a_routine():
-    # One place spells the routine's 14 arguments; a second copy could pass them in
-    # another order and still run.  (A textual check: it catches `.routine(` and a
-    # routine called with the prepared positions first, the ways a caller would write it.)
+    # One place per engine spells the routine's arguments (_run: the line engine's 14,
+    # _run_nd: the cells engine's 17); a second copy could pass them in another order and
+    # still run.  (A textual check: it catches `.routine(` and a routine called with the
+    # prepared positions first, the ways a caller would write it.)
     root = Path(sphconv.__file__).resolve().parent
     files = [*root.rglob("*.py"), *(root.parent / "benchmarks").glob("*.py")]
     pattern = r"\.routine\(|routine\(\s*prepared\.x"
     callers = sorted(str(p.relative_to(root.parent)) for p in files
                      if re.search(pattern, p.read_text()))
     assert callers == ["sphconv/api.py"]
-    assert len(re.findall(pattern, (root / "api.py").read_text())) == 1
+    assert len(re.findall(pattern, (root / "api.py").read_text())) == 2
 
 
 def test_inputs_are_not_modified(case):

@@ -77,3 +77,57 @@ def test_quick_core_on_tiny_sizes(tmp_path):
     assert len(report.targets_rows(df)) >= 5
     assert "## Serial/parallel crossover" in md and "## The API's own overhead" in md
     assert "every configs/paper.toml case" in md
+
+
+def test_nd_suites_on_tiny_sizes(tmp_path):
+    # benchmarks/nd.py in-process (rates, build) on tiny lattices; the flop table is
+    # what its documented formulas give, and the rows carry exact pair counts.
+    import pandas as pd
+
+    from benchmarks import nd, report_nd
+
+    for key, counts in nd.FLOPS.items():
+        assert nd.derive_flops(*key) == counts, key
+    cfg = nd.tiny_config()
+    df = pd.DataFrame(nd.run(cfg, log=lambda msg: None, subprocesses=False))
+    df["mode"] = "tiny"
+    assert set(df.suite) == {"nd_rates", "nd_build"}
+    rates = df[df.suite == "nd_rates"]
+    # the gather row (kernel_sum_nd alone) is the profile's first split: its absence
+    # means the engine's routine changed under benchmarks/nd.py's _gather_call
+    assert set(rates.method) == set(cfg["methods"]) | {nd.GATHER}
+    assert set(rates.dim) == {2, 3}
+    for d in (2, 3):
+        r = rates[(rates.dim == d) & (rates.threads == 1)]
+        assert set(r.side) == set(cfg["sides"][d])
+        side, eta = cfg["sides"][d][0], cfg["etas"][0]
+        x, _ = nd.lattice(d, side)
+        assert x.shape == ((side + 1) ** d, d)
+        # brute force: no lattice distance equals 2 eta dx at eta = 1.3 (6.76 is no sum
+        # of d squares of integers), so rounding cannot move a pair across the radius
+        dist = np.sqrt(((x[:, None, :] - x[None, :, :]) ** 2).sum(axis=-1))
+        assert (r[r.side == side].n_pairs == int((dist < 2 * eta / side).sum())).all()
+    assert (rates.n_candidates >= rates.n_pairs).all()
+    top = rates[rates.top_n]
+    assert set(top.threads) == {1, nd._n_threads()}
+    assert (rates.time_min_s <= rates.time_median_s).all()
+    assert (rates.gflops_per_s > 0).all()
+    est = nd.estimate_s(nd.full_config(), df)  # the full run's duration at these rates
+    assert est[2, 1.3] > 0 and est[3, 1.3] > 0
+    bench_run.write(df, tmp_path, log=lambda msg: None)
+    md = (tmp_path / "targets.md").read_text()
+    assert "## Two and three dimensions" in md and "| sph | " in md
+    c, p, q = nd.FLOPS["rk2_ig", 2]
+    assert f"| rk2_ig | {c:g} / {p:g} / {q:g}" in (tmp_path / "nd.md").read_text()
+    assert len(report_nd.target_rows(df)) >= 6  # 2 rates x 2 d, speed-ups, builds
+    for name in ("nd_pair_rate_vs_n.png", "nd_time_vs_n.png", "nd_speedup.png",
+                 "nd_build.png"):
+        assert (tmp_path / name).stat().st_size > 0, name
+    # --only nd: a partial run (3D) replaces the 3D rows, keeps the 2D and 1D ones
+    prev = pd.concat([df, pd.DataFrame([{"suite": "n_sweep", "method": "sph"}])])
+    prev.to_parquet(tmp_path / "bench.parquet", index=False)
+    new = df[df.dim == 3].assign(marker=1)
+    merged = nd.merge_previous(new, tmp_path, log=lambda msg: None)
+    assert len(merged) == len(prev)
+    assert (merged[merged.dim == 3].marker == 1).all()
+    assert merged[merged.dim == 2].marker.isna().all() and "n_sweep" in set(merged.suite)

@@ -11,5 +11,6 @@ example ``_windows``) with ``importlib.import_module("sphconv.neighbours.windows
 from __future__ import annotations
 
 from .windows import windows, windows_and_pairs
+from .cells import CellList, stencil_runs
 
-__all__ = ["windows", "windows_and_pairs"]
+__all__ = ["windows", "windows_and_pairs", "CellList", "stencil_runs"]
