@@ -46,8 +46,10 @@ import numpy as np
 
 from .checks import first_nonfinite, flag_overflow, flag_overflow_rows, scan_particles
 from .compilenote import first_call, is_warm
+from .api_nd import bind_nd, prepare_nd, take_rows
 from .kernels import Kernel, get_kernel
 from .methods import Method, get_method
+from .methods.cells_rk import rk_tables
 from .neighbours import windows_and_pairs
 from .statuses import FLAG_NAMES
 from .threads import limit_threads, threads_for
@@ -198,10 +200,7 @@ class Prepared:
         """These particles on the cells engine (``sphconv.api_nd``), as x of shape (n, 1):
         what a method without a line routine, or a field of shape (n, m), runs on.
         Results keep the 1D shapes."""
-        from .api_nd import prepare_nd
-
-        return prepare_nd(self.x, self.volume, self.h, self.kernel.name,
-                          None if self.kappa == self.kernel.kappa else self.kappa,
+        return prepare_nd(self.x, self.volume, self.h, self.kernel.name, self.kappa,
                           shape_1d=True)
 
     def new_result(self) -> GradientResult:
@@ -315,8 +314,6 @@ def prepare(x, volume, h, kernel="cubic_spline", kappa=None) -> Prepared:
     True
     """
     if np.ndim(x) >= 2:  # (N, d); more axes get api_nd's message naming the shapes
-        from .api_nd import prepare_nd
-
         return prepare_nd(x, volume, h, kernel, kappa)
     x = _array("x", x)
     if x.size == 0:
@@ -362,9 +359,6 @@ def _run(prepared, routine, order, f, cond_limit, out):
 def _run_nd(prepared, routine, order, f, cond_limit, out):
     """The cells engine (``sphconv.api_nd``): f (n, m) in the caller's order is gathered
     into cell order, the results are written in the caller's order."""
-    from .api_nd import take_rows
-    from .methods.cells_rk import rk_tables
-
     grad3, fs = out.work
     cl = prepared.neighbours
     take_rows(f, cl.order, fs)
@@ -414,8 +408,6 @@ def bind(method, prepared: Prepared, f, cond_limit=DEFAULT_COND_LIMIT, out=None)
     if isinstance(prepared, Prepared) and (meth.routine is None or np.ndim(f) == 2):
         prepared = prepared.as_nd
     if not isinstance(prepared, Prepared):
-        from .api_nd import bind_nd
-
         return bind_nd(meth, prepared, f, float(cond_limit), out)
     f = _array("f", f, prepared.n)
     _finite("f", f)

@@ -120,7 +120,7 @@ def _positions(x, shape_1d: bool) -> np.ndarray:
     if bad >= 0:
         i, k = divmod(bad, arr.shape[1])
         raise ValueError(f"x must be finite; x[{i}, {k}] = {arr[i, k]!r}")
-    big = float(np.max(np.abs(arr)))
+    big = max(-float(arr.min()), float(arr.max()))  # max |x| without a temporary array
     if big > MAX_COORD:
         raise ValueError(f"x has a coordinate of magnitude {big:.3g}, beyond {MAX_COORD:g}: "
                          "squared distances would overflow; rescale the particles")

@@ -307,7 +307,9 @@ def for_dim(kernel, d: int):
         raise ValueError(f"kernel {kernel.name!r} has no normalisation in {d}D")
     if kernel.name in _ND_SHAPES:
         w, dw = _ND_SHAPES[kernel.name]
-        sid = len(_shape_list()) - len(_ND_SHAPES) + list(_ND_SHAPES).index(kernel.name)
+        from .kernels import _KERNEL_LIST  # the d >= 2 shapes follow the 1D ones (_shape_list)
+
+        sid = len(_KERNEL_LIST) + list(_ND_SHAPES).index(kernel.name)
         note = f"{kernel.name.replace('_', ' ').title()}, d >= 2 form"
     else:
         w, dw, sid, note = kernel.w, kernel.dw, int(kernel.kid), kernel.note

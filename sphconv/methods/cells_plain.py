@@ -158,10 +158,6 @@ def _ksum_body(d, i, cnt, n_in, cap, J, S, A, B, f, tabs, cond_limit, h, perm, g
     flag[o] = FLAG_OK
 
 
-def _work_plain(d, m):
-    return 0
-
-
 # One chunk function and one routine per method: Numba caches only module-level
 # functions, so they cannot come from a factory (see line_plain).
 @jit(wrappers=False)

@@ -50,7 +50,7 @@ from .cells import run_cells, sweep_cells
 from .line import _flag
 from .small import chol_solve, cholesky, inverse_norm1_chol, norm1
 
-__all__ = ["rk_nd", "rk_ig_nd", "rk_tables", "rk_work"]
+__all__ = ["rk_nd", "rk_ig_nd", "rk_tables"]
 
 
 @lru_cache(maxsize=None)
@@ -87,13 +87,6 @@ def rk_tables(d: int, p: int) -> tuple:
                     tidx[(k * nb + a) * nb + b] = where[tuple(int(v) for v in low)]
                     tcoef[(k * nb + a) * nb + b] = e[k]
     return tuple(np.ascontiguousarray(t) for t in (par, ax, pidx, tidx, tcoef, didx, dcoef))
-
-
-def rk_work(d: int, p: int, m: int) -> int:
-    """Doubles of chunk scratch a particle of rk_p (or rk_p_ig) needs with m components."""
-    nm = basis.n_terms(d, 2 * p)
-    nb = basis.n_terms(d, p)
-    return nm * (2 + d) + m * nb * (1 + d) + nb * nb + 3 * nb
 
 
 @jit
@@ -261,8 +254,9 @@ def _ig_body(d, i, cnt, n_in, cap, J, S, A, B, f, tabs, cond_limit, h, perm, gra
 @jit(inline=True)
 def _sweep_moments(x, vol, f, h, sid, qscale, norm, radius, start, shape, tabs, cond_limit,
                    perm, grad, cond, flag, c0, c1, body):
-    """``sweep_cells`` with the scratch of the moment methods (``rk_work`` doubles per
-    particle, then the powers and products of every slot)."""
+    """``sweep_cells`` with the scratch of the moment methods: per particle the sums
+    (Mom, Dm, F, G), the matrix and three vectors of nb, then per slot its nm powers and
+    (1 + d) m products (the layout ``_moments`` and the bodies index)."""
     d = len(shape)
     nm = tabs[0].size
     nb = tabs[5].size // d
