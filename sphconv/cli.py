@@ -229,6 +229,7 @@ def list_cmd():
     from .kernels import KERNELS
     from .methods import METHODS
     from .particles import LAYOUTS
+    from .particles_nd import LAYOUTS_ND
 
     click.echo("methods (name, paper equation, exact polynomial degree, fewest neighbours, form, "
                "dimensions and engine):")
@@ -240,10 +241,17 @@ def list_cmd():
     click.echo("\nkernels (name, natural kappa, 1D normalisation):")
     for k in KERNELS.values():
         click.echo(f"  {k.name:<15} kappa {k.kappa:<4g} sigma {k.sigma:<10.6g} {k.note}")
-    click.echo("\nfunctions (name, formula, parameters with defaults):")
+    click.echo("\nfunctions (name, dimensions, formula, parameters with defaults):")
     for f in FIELDS.values():
-        click.echo(f"  {f.name:<6} {f.formula:<36} {f.params}")
-    click.echo("\nlayouts: " + ", ".join(LAYOUTS))
+        dims = ",".join(str(d) for d in f.dims)
+        click.echo(f"  {f.name:<6} d={dims:<5} {f.formula:<36} {f.params}")
+    click.echo("\nlayouts (name, dimensions, parameters with defaults):")
+    for name in dict.fromkeys([*LAYOUTS, *LAYOUTS_ND]):
+        dims = ([1] if name in LAYOUTS else []) + list(LAYOUTS_ND[name].dims if name in
+                                                       LAYOUTS_ND else ())
+        params = {p.name: p.default for lay in (LAYOUTS.get(name), LAYOUTS_ND.get(name))
+                  if lay is not None for p in lay.params}
+        click.echo(f"  {name:<9} d={','.join(map(str, dims)):<5} {params}")
 
 
 @main.command()

@@ -39,12 +39,14 @@ else:  # pragma: no cover
 
 from .claims import validate_expectation
 from .errors import ConfigError
+from . import scene_dims as setting_dim
 from . import scene_settings as setting
 from .fields import FieldSpec
 from .kernels import KERNELS
 from .limits import (MAX_BUDGET_S, MAX_REPEATS, MAX_RETRIES, MAX_ROWS, MAX_STUDY_BYTES,
                      MAX_WORKERS)
-from .particles import LAYOUTS, layout_param_defaults
+from .particles import LAYOUTS
+from .particles_nd import LAYOUTS_ND, layout_param_defaults_nd
 from .sizes import check_product, check_support, dx_levels, scene_rows
 from .timing import Timing
 from .validate import boolean, check_keys, choice, fail, integer, number, string
@@ -72,6 +74,8 @@ class Scene:
     timing: Timing
     figures: tuple = ()
     expect: tuple = ()
+    dim: int = 1
+    box: tuple = ()      # 2D and 3D: ((a_0, b_0), (a_1, b_1), ...); () in 1D
 
 
 @dataclass(frozen=True)
@@ -95,12 +99,14 @@ class Study:
 
 #: The parameters of every layout are scene keys of their own (jitter, base, ratio, gap):
 #: the layout registry (sphconv.particles.LAYOUTS) declares them with their defaults.
-_LAYOUT_KEYS = layout_param_defaults()
-SCENE_KEYS = ("name", "title", "description", "functions", "methods", "eta", "dx", "domain",
+_LAYOUT_KEYS = layout_param_defaults_nd()
+SCENE_KEYS = ("name", "title", "description", "dim", "functions", "methods", "eta", "dx",
+              "domain",
               "layout", *_LAYOUT_KEYS, "seeds", "kernel", "kappa", "volumes",
               "cond_limit", "singular", "timing", "figures", "expect")
 _DEFAULTABLE = tuple(k for k in SCENE_KEYS if k not in ("name", "title", "description", "expect"))
 _BUILTIN_DEFAULTS = {
+    "dim": 1,
     "domain": [0.0, 2.0],
     "layout": "nodes",
     **_LAYOUT_KEYS,
@@ -143,16 +149,27 @@ def _layout_params(k, layout, merged) -> tuple[str, ...]:
                  for combo in itertools.product(*lists))
 
 
+def _default_domain(v, key):
+    """[defaults] domain: one interval, or one per axis (its length is the dim)."""
+    per_axis = isinstance(v, list) and v and all(isinstance(i, list) for i in v)
+    setting_dim.box(v, key, len(v) if per_axis else 1)
+
+
 def _check_defaults(defaults: dict) -> None:
     """Check, at ``defaults.<key>``, every [defaults] setting that needs no scene to be
     checked: a default that every scene overrides is never used, but a typo in it is
     still an error.  (eta, dx and singular depend on the scene: checked where used.)"""
-    params = {p.name: p for lay in LAYOUTS.values() for p in lay.params}
-    checks = {"timing": lambda v, key: _timing(key, v), "functions": setting.functions,
+    params = {p.name: p for lay in (*LAYOUTS_ND.values(), *LAYOUTS.values())
+              for p in lay.params}
+    dim = defaults.get("dim") if isinstance(defaults.get("dim"), int) else None
+    checks = {"timing": lambda v, key: _timing(key, v),
+              "functions": lambda v, key: setting.functions(v, key, dim=dim),
               "figures": setting.figures, "kernel": setting.kernels, "methods": setting.methods,
-              "domain": setting.domain, "seeds": setting.seeds,
-              "layout": lambda v, key: choice(v, key, LAYOUTS, "layout"),
-              "volumes": setting.volumes, "kappa": setting.positive,
+              "dim": setting_dim.dim, "seeds": setting.seeds, "domain": _default_domain,
+              "volumes": lambda v, key: choice(v, key, ("uniform", "voronoi", "shepard"),
+                                               "volume rule"),
+              "layout": lambda v, key: choice(v, key, {**LAYOUTS_ND, **LAYOUTS}, "layout"),
+              "kappa": setting.positive,
               "cond_limit": setting.positive,
               **{name: (lambda p: lambda v, key: setting.param_values(p, v, key))(p)
                  for name, p in params.items()}}
@@ -186,36 +203,43 @@ def _figures_and_claims(key, k, raw, merged):
 
 
 def _scene(i, raw, defaults):
+    """Why this is long: one scene's settings, read in the order their checks depend on
+    each other (dim first: the domain, layout, volumes, methods and functions allowed
+    follow from it), into one Scene."""
     key = f"scenes[{i}]"
     merged, k = _merged(key, raw, defaults)
     name = setting.name(merged["name"], k("name"), "scene")
-    a, b = setting.domain(merged["domain"], k("domain"))
+    dim = setting_dim.dim(merged["dim"], k("dim"))
+    lo, hi = setting_dim.box(merged["domain"], k("domain"), dim)
     methods = setting.methods(merged["methods"], k("methods"))
+    setting_dim.methods_in(methods, k("methods"), dim)
     kernels = setting.kernels(merged["kernel"], k("kernel"))
-    layout = choice(merged["layout"], k("layout"), LAYOUTS, "layout")
+    layout = setting_dim.layout(merged["layout"], k("layout"), dim)
     seeds = setting.seeds(merged["seeds"], k("seeds"))
     kappa = setting.positive(merged.get("kappa"), k("kappa"))
-    volumes = setting.volumes(merged.get("volumes"), k("volumes"))
+    volumes = setting_dim.volumes(merged.get("volumes"), k("volumes"), dim)
     singular = setting.singular(merged["singular"], k("singular"), methods)
+    setting_dim.singular_in(singular, k("singular"), dim)
     figs, exps = _figures_and_claims(key, k, raw, merged)
     eta = setting.eta(merged["eta"], k("eta"), methods)
-    layout_params = _layout_params(k, LAYOUTS[layout], merged)
-    dx = dx_levels(k("dx"), merged["dx"], (a, b), LAYOUTS[layout], layout_params)
+    layout_params = _layout_params(k, layout, merged)
+    domain = (lo[0], hi[0]) if dim == 1 else (lo, hi)
+    dx = dx_levels(k("dx"), merged["dx"], domain, layout, layout_params)
     check_support(k("eta"), merged["eta"], eta, dx,
                   [KERNELS[kn].kappa if kappa is None else kappa for kn in kernels])
     return Scene(
         name=name,
         title=string(merged.get("title", name), k("title")),
         description=string(merged.get("description", ""), k("description")),
-        functions=setting.functions(merged["functions"], k("functions")),
+        functions=setting.functions(merged["functions"], k("functions"), dim=dim),
         methods=methods,
         eta=eta,
         dx=dx,
-        domain=(a, b),
-        layout=layout,
+        domain=(lo[0], hi[0]),
+        layout=layout.name,
         layout_params=layout_params,
         singular=singular,
-        seeds=seeds if LAYOUTS[layout].seeded else (0,),
+        seeds=seeds if layout.seeded else (0,),
         kernels=kernels,
         kappa=kappa,
         volumes=volumes,
@@ -223,6 +247,8 @@ def _scene(i, raw, defaults):
         timing=_timing(k("timing"), merged["timing"]),
         figures=figs,
         expect=exps,
+        dim=dim,
+        box=() if dim == 1 else tuple(zip(lo, hi)),
     )
 
 

@@ -3,9 +3,17 @@
 Contract
 --------
 ``FIELDS[name]`` is a ``Field`` with ``params`` (the allowed parameters and their
-defaults) and ``evaluate(x, **params) -> (f, dfdx)``, two float64 arrays of the shape of
-``x``.  ``make_field(name, **params)`` validates the parameters and returns a
-``FieldSpec`` whose ``label`` is stable (it names the case in tables and figures).
+defaults), ``dims`` (the dimensions it accepts) and ``evaluate(x, **params)``.  The
+functions below have ``dims = (1,)``: ``evaluate`` returns ``(f, dfdx)``, two float64
+arrays of the shape of ``x`` (any shape, element by element).  The functions of x in
+d = 1, 2, 3 (``mono``, ``waves``, ``sinexp``, ``front``, ``bump``) have
+``dims = (1, 2, 3)`` and live in :mod:`sphconv.fields_nd` (their formulas, parameters
+and order of operations are in its docstring): ``evaluate`` takes x of shape (N, d)
+and returns f (N,) and the gradient (N, d).  ``make_field(name, label=None, **params)``
+validates the parameters and returns a ``FieldSpec`` whose ``label`` is stable (it
+names the case in tables and figures; a ``label`` given replaces the generated one),
+whose ``dims`` are the dimensions it accepts with these parameters and whose call
+checks the shape of x.
 
 * ``power``  scale * (x - c)^p + offset        p a whole number >= 0
 * ``poly``   sum_k coeffs[k] (x - c)^k
@@ -67,7 +75,11 @@ from .limits import MAX_DEGREE
 from .machine import numba_svml
 from .util import did_you_mean, lookup
 
-__all__ = ["Field", "FieldSpec", "FIELDS", "make_field", "check_field_param"]
+__all__ = ["Field", "FieldSpec", "FIELDS", "make_field", "check_field_param", "check_label",
+           "MAX_LABEL"]
+
+#: Longest ``label`` a function table may give (it names the case in legends).
+MAX_LABEL = 40
 
 #: True when Numba vectorises loops of math functions with Intel SVML (its ``_ha``
 #: variants with fastmath off), which are not libm; ``_libm`` then runs its loop in
@@ -158,8 +170,10 @@ def _tanh(x, c, width, scale, offset):
 
 @dataclass(frozen=True)
 class Field:
-    """A registry entry: ``evaluate(x, **params) -> (f, dfdx)`` and the parameters it
-    takes with their defaults.
+    """A registry entry: ``evaluate(x, **params) -> (f, dfdx)``, the parameters it
+    takes with their defaults, and ``dims``: (1,) for a function of one variable
+    (``x`` any shape, element by element), (1, 2, 3) for one of sphconv.fields_nd
+    (``x`` of shape (N, d), gradient (N, d)).
 
     ``evaluate`` is the function given, wrapped so that its parameters are checked as
     :func:`make_field` checks them (a missing one takes its default; an unknown or bad
@@ -172,6 +186,7 @@ class Field:
     evaluate: object
     params: dict
     formula: str
+    dims: tuple = (1,)
 
     def __post_init__(self):
         raw = self.evaluate
@@ -187,23 +202,48 @@ class Field:
 class FieldSpec:
     """A field with its parameters fixed; ``label`` names it in tables.
 
-    Made by :func:`make_field`; made directly, ``name`` must be a registered function
-    and ``params`` may hold only its parameters (ValueError otherwise).  Calling it
-    evaluates the field at ``x``: an array of real numbers, finite, any shape (ValueError
-    naming ``x`` otherwise: a complex ``x`` is refused, not cast).
+    Made by :func:`make_field`; made directly, ``name`` must be a registered function,
+    ``params`` may hold only its parameters and ``given_label`` is None or passes
+    :func:`check_label` (ValueError otherwise).  Calling it evaluates the field at
+    ``x``: an array of real numbers, finite (ValueError naming ``x`` otherwise: a complex
+    ``x`` is refused, not cast), of any shape for a function of ``dims`` (1,), of shape
+    (N, d) with d in ``dims`` -- or (N,) when 1 is in ``dims``, the gradient then of
+    shape (N,) -- for a function of sphconv.fields_nd (ValueError naming the shapes
+    allowed otherwise).
     """
 
     name: str
     params: dict = field(default_factory=dict)
+    given_label: str | None = None
 
     def __post_init__(self):
         spec = lookup(FIELDS, self.name, "function")
         for key in self.params:
             if key not in spec.params:
                 raise ValueError(_unknown_param(self.name, key))
+        if self.given_label is not None:
+            check_label(self.given_label)
+
+    @property
+    def dims(self) -> tuple:
+        """The dimensions this function accepts with these parameters."""
+        return self._dims()[0]
+
+    def _dims(self) -> tuple[tuple, str]:
+        spec = FIELDS[self.name]
+        if spec.dims == (1,):
+            return (1,), ""
+        return fields_nd.dims_of(self.name, {**spec.params, **self.params})
+
+    def dims_text(self) -> str:
+        """The dimensions accepted and why, e.g. "2 (its terms have 2 exponents per term)"."""
+        dims, why = self._dims()
+        return ", ".join(map(str, dims)) + (f" ({why})" if why else "")
 
     @property
     def label(self) -> str:
+        if self.given_label is not None:
+            return self.given_label
         base = FIELDS[self.name].params
         shown = {k: v for k, v in self.params.items() if v != base[k]}
         if self.name == "power":
@@ -218,7 +258,34 @@ class FieldSpec:
         return json.dumps(self.params, sort_keys=True)
 
     def __call__(self, x):
-        return FIELDS[self.name].evaluate(_real_array(x), **self.params)
+        spec = FIELDS[self.name]
+        if spec.dims == (1,):
+            return spec.evaluate(_real_array(x), **self.params)
+        arr = _real_array(x)
+        dims = self.dims
+        if arr.ndim == 1 and 1 in dims:
+            f, g = spec.evaluate(arr.reshape(-1, 1), **self.params)
+            return f, g.reshape(-1)
+        if arr.ndim != 2 or arr.shape[1] not in dims:
+            shapes = " or ".join(["(N,)"] * (1 in dims) + [f"(N, {d})" for d in dims])
+            raise ValueError(f"function {self.name!r} takes x of shape {shapes}: it accepts "
+                             f"dim {self.dims_text()}; got x of shape {arr.shape}")
+        return spec.evaluate(arr, **self.params)
+
+
+def check_label(label) -> str:
+    """A label given for a function: a non-empty string of at most :data:`MAX_LABEL`
+    characters, not only spaces, without a newline or other control character;
+    ValueError saying which rule it breaks."""
+    if not isinstance(label, str) or not label.strip():
+        raise ValueError(f"a label must be a non-empty string; got {label!r:.80}")
+    if len(label) > MAX_LABEL:
+        raise ValueError(f"a label may have at most {MAX_LABEL} characters (it names the "
+                         f"case in legends); got {len(label)}: {label!r:.80}")
+    if any(ch.isspace() and ch != " " or not ch.isprintable() for ch in label):
+        raise ValueError(f"a label may not hold a newline, tab or other control character; "
+                         f"got {label!r:.80}")
+    return label
 
 
 def _real_array(x) -> np.ndarray:
@@ -255,15 +322,22 @@ FIELDS: dict[str, Field] = {
               "scale * tanh((x - c) / width) + offset"),
     )
 }
+# The functions of x in d = 1, 2, 3 (sphconv.fields_nd uses _ipow and _libm above).
+from . import fields_nd  # noqa: E402
+
+FIELDS.update((e[0], Field(*e, dims=(1, 2, 3))) for e in fields_nd.ENTRIES)
 
 
-def make_field(name: str, **params) -> FieldSpec:
+def make_field(name: str, *, label: str | None = None, **params) -> FieldSpec:
     """Validate ``params`` against the registry and return a ``FieldSpec``.
 
     Parameters
     ----------
     name : str
         A name of :data:`FIELDS` (``sphconv list`` prints them with their parameters).
+    label : str, optional
+        Replaces the generated label (checked by :func:`check_label`); no function has a
+        parameter of that name.
     **params
         The function's parameters; a missing one takes its default.
 
@@ -271,16 +345,17 @@ def make_field(name: str, **params) -> FieldSpec:
     -------
     FieldSpec
         With every parameter: numbers as float, ``p`` as int, ``coeffs`` as a list of
-        floats.
+        floats (the nD functions: see :func:`check_field_param`).
 
     Raises
     ------
     ValueError
         Naming the parameter, the value given and what is allowed (see
-        :func:`check_field_param`).
+        :func:`check_field_param`), or the parameters of an nD function whose lengths
+        disagree on the dimension; or the label breaks :func:`check_label`.
     """
     lookup(FIELDS, name, "function")
-    return FieldSpec(name, _checked_params(name, params))
+    return FieldSpec(name, _checked_params(name, params), label)
 
 
 def _checked_params(name: str, params: dict) -> dict:
@@ -288,6 +363,8 @@ def _checked_params(name: str, params: dict) -> dict:
     out = dict(FIELDS[name].params)
     for key, value in params.items():
         out[key] = check_field_param(name, key, value)
+    if FIELDS[name].dims != (1,):
+        fields_nd.dims_of(name, out)
     return out
 
 
@@ -310,7 +387,9 @@ def check_field_param(name: str, key: str, value):
         What was given: a real number (not a bool, not complex), finite; ``p`` of
         ``power`` a whole number in [0, :data:`sphconv.limits.MAX_DEGREE`]; ``width``
         of ``tanh`` positive; ``coeffs`` of ``poly`` a non-empty list (or tuple or 1D
-        array) of at most ``MAX_DEGREE + 1`` finite real numbers.
+        array) of at most ``MAX_DEGREE + 1`` finite real numbers.  The parameters of the
+        nD functions as the docstring of sphconv.fields_nd says (``terms``, vectors:
+        one number or a list of 1 to 3, ``n`` not all zero, ``width`` positive).
 
     Returns
     -------
@@ -325,6 +404,8 @@ def check_field_param(name: str, key: str, value):
     if key not in spec.params:
         raise ValueError(_unknown_param(name, key))
     where = f"parameter {key!r} of {name!r}"
+    if spec.dims != (1,):
+        return fields_nd.check_param(name, key, value, where)
     if isinstance(spec.params[key], list):
         items = list(value) if isinstance(value, (list, tuple, np.ndarray)) else None
         if (not items or np.ndim(value) != 1 or len(items) > MAX_DEGREE + 1

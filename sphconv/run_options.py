@@ -40,9 +40,10 @@ def _name_choices() -> dict:
 def _layout_params() -> dict:
     """Layout parameter name -> its ``LayoutParam`` (the first layout declaring it)."""
     from .particles import LAYOUTS
+    from .particles_nd import LAYOUTS_ND
 
     out: dict = {}
-    for lay in LAYOUTS.values():
+    for lay in (*LAYOUTS.values(), *LAYOUTS_ND.values()):
         for p in lay.params:
             out.setdefault(p.name, p)
     return out

@@ -24,6 +24,7 @@ from dataclasses import asdict, dataclass, field
 
 from .errors import UserError
 from .machine import available_memory
+from .sizes import BYTES_PER_PARTICLE_1D, bytes_per_particle
 from .study import Case, code_version, compute_group, expand, group_cases
 from .run_options import matches, parse_particles_filter, select_particles
 
@@ -32,7 +33,7 @@ __all__ = ["run_study", "RunSummary", "parse_particles_filter", "check_memory",
 
 #: Arrays held per particle while a case runs (x, volume, lo, hi, f, exact, grad,
 #: cond, flag, error and temporaries), used for the up-front memory estimate.
-BYTES_PER_PARTICLE = 112
+BYTES_PER_PARTICLE = BYTES_PER_PARTICLE_1D  # the 1D figure; sphconv.sizes has every dim
 
 
 @dataclass
@@ -70,16 +71,17 @@ def check_memory(unique, allow_large=False):
     """Refuse, with the estimate, a study whose largest case would not fit in memory."""
     if not unique:
         return
-    n_max = max(c.n_particles for c in unique)
-    need = n_max * BYTES_PER_PARTICLE
+    big = max(unique, key=lambda c: c.memory())
+    need, n_max = big.memory(), big.n_particles
     avail = available_memory()
     if avail is None:  # pragma: no cover - neither /proc/meminfo nor sysconf
         return
     if need > 0.5 * avail and not allow_large:
         raise UserError(
             f"the largest case has {n_max:,} particles and needs about {need / 2**30:.1f} GiB "
-            f"({BYTES_PER_PARTICLE} bytes per particle), more than half of the "
-            f"{avail / 2**30:.1f} GiB available; use a coarser dx or pass --allow-large")
+            f"({bytes_per_particle(big.dim)} bytes per particle in {big.dim}D, sphconv.sizes."
+            f"memory_estimate), more than half of the {avail / 2**30:.1f} GiB available; use "
+            "a coarser dx or pass --allow-large")
 
 
 # ------------------------------------------------------------------ the steps
@@ -101,7 +103,7 @@ def run_study(study, store, *, force=False, dry_run=False, particles=None,
     run.rows, run.unique = expand(study)
     run.summary = RunSummary(n_cases=len(run.unique), out_dir=str(store.root))
     _load_cache(run)
-    want = select_particles(particles, run.unique)
+    want = select_particles(particles, run.unique) | map_particles(study, run.rows)
     todo = _plan(run, force, want)
     if dry_run:
         _print_plan(run, todo)
@@ -128,6 +130,26 @@ def run_study(study, store, *, force=False, dry_run=False, particles=None,
     run.summary.n_failed = sum(1 for c in run.unique if run.results.get(
         c.key(run.version), {}).get("status") == "failed")
     return run.summary
+
+
+def map_particles(study, rows) -> set:
+    """The cases whose per-particle files the scenes' maps draw (``error_map``,
+    ``cond_map``: :func:`sphconv.figures.map_cases`)."""
+    from .figures import MAP_KINDS, map_cases
+
+    out: set = set()
+    for scene in study.scenes:
+        if not any(f.get("kind") in MAP_KINDS for f in scene.figures):
+            continue
+        cases = [c for name, c in rows if name == scene.name]
+        if not cases:
+            continue
+        import pandas as pd
+
+        table = pd.DataFrame([{**asdict(c), "n_particles": c.n_particles} for c in cases])
+        mask = map_cases(scene.figures, table)
+        out.update(c for c, m in zip(cases, mask.to_numpy()) if m)
+    return out
 
 
 def _load_cache(run: _Run) -> None:

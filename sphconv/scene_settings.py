@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 import re
 
-from .fields import FIELDS, check_field_param, make_field
+from .fields import FIELDS, check_field_param, check_label, make_field
 from .figures import validate_figures
 from .kernels import KERNELS
 from .limits import MAX_SEED
@@ -25,12 +25,17 @@ __all__ = ["functions", "eta", "param_values", "seeds", "positive", "volumes", "
 _NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
 
 
-def functions(v, key):
-    """The scene's functions: names, or tables of a name and parameters, each parameter
-    checked at its own key (``functions[0].p``)."""
+def functions(v, key, dim=1):
+    """The scene's functions: names, or tables of a name, parameters and an optional
+    ``label`` (replacing the generated one, see ``sphconv.fields.check_label``), each
+    parameter checked at its own key (``functions[0].p``).  Every function must accept
+    the scene's ``dim`` (its error names the function, the dim and the dims it accepts;
+    ``dim=None`` skips that check, for a ``[defaults]`` list that scenes of several
+    dims may use); a label may not repeat the label of another function of the scene."""
     out = []
     for i, item in enumerate(listed(v, key, what="functions (names or tables)")):
         k = f"{key}[{i}]"
+        label = None
         if isinstance(item, str):
             name, params = item, {}
         elif isinstance(item, dict):
@@ -38,6 +43,7 @@ def functions(v, key):
                 fail(k, f"a function table needs a 'name'; allowed names: {', '.join(FIELDS)}")
             params = dict(item)
             name = params.pop("name")
+            label = params.pop("label", None)
         else:
             fail(k, f"expected a function name or table; got {item!r}")
         choice(name, f"{k}.name" if isinstance(item, dict) else k, FIELDS, "function")
@@ -46,8 +52,33 @@ def functions(v, key):
                 check_field_param(name, p, value)
             except ValueError as e:
                 fail(f"{k}.{p}", str(e))
-        out.append(make_field(name, **params))
+        if isinstance(item, dict) and "label" in item:
+            try:
+                check_label(label)
+            except ValueError as e:
+                fail(f"{k}.label", str(e))
+        try:
+            spec = make_field(name, label=label, **params)
+        except ValueError as e:  # parameters whose lengths disagree on the dimension
+            fail(k, str(e))
+        if dim is not None and dim not in spec.dims:
+            fail(k, f"function {name!r} does not accept dim = {dim}: it accepts dim "
+                    f"{spec.dims_text()}")
+        out.append(spec)
+    _distinct_labels(v, key, out)
     return tuple(out)
+
+
+def _distinct_labels(v, key, specs):
+    """A ``label`` given must not name two functions of a scene (the tables tell
+    functions apart by label)."""
+    for i, spec in enumerate(specs):
+        if spec.given_label is None:
+            continue
+        for j, other in enumerate(specs):
+            if j != i and other.label == spec.label:
+                fail(f"{key}[{i}].label", f"label {spec.label!r} also names "
+                     f"{key}[{j}] ({other.name}); give each function its own label")
 
 
 def eta(v, key, methods):

@@ -34,6 +34,10 @@ of an older version to this one, step by step:
         ``time_unstable`` (recomputed from ``time_iqr_s`` and ``time_s``); ``threads``
         now counts the threads the evaluation used, not the threads Numba had; new
         column ``n_overflow`` (particles flagged overflow, flag 4; 0 in older tables).
+3 -> 4  2D and 3D (issue 14): new case columns ``dim`` (1) and ``box`` ("");
+        error columns ``rmse_face`` and ``rmse_edge_corner`` and diagnostics
+        ``n_face``, ``n_edge_corner``, ``max_error_class``, ``max_error_x/y/z`` and
+        ``mem_bytes``, not recorded in older tables (NaN, -1, "" and -1).
 """
 from __future__ import annotations
 
@@ -45,7 +49,7 @@ __all__ = ["Column", "COLUMNS", "SCHEMA_VERSION", "CASE_COLUMNS", "IDENTITY_COLU
            "infer_version", "column_reference"]
 
 #: Version of the table schema written by this code (see the module docstring).
-SCHEMA_VERSION = 3
+SCHEMA_VERSION = 4
 
 _TYPES = {"str": str, "float": float, "int": int}
 _MISSING = {"str": "", "float": math.nan, "int": 0}
@@ -93,9 +97,13 @@ COLUMNS: tuple[Column, ...] = (
            ("layout_params", "str", "the layout's parameters as JSON with sorted keys, {} "
                                     "when it has none"),
            ("seed", "int", "seed of a random layout (0 for the others)"),
-           ("a", "float", "left end of the domain"),
-           ("b", "float", "right end of the domain"),
-           ("dx", "float", "particle spacing (b - a) / N"),
+           ("dim", "int", "dimension of the particles: 1, 2 or 3"),
+           ("a", "float", "left end of the domain (of axis 0 in 2D and 3D)"),
+           ("b", "float", "right end of the domain (of axis 0 in 2D and 3D)"),
+           ("box", "str", "the box per axis as JSON [[a_0, b_0], ...] in 2D and 3D; empty "
+                          "in 1D"),
+           ("dx", "float", "particle spacing: (b - a) / N on a lattice (docs/"
+                           "conventions.md says it for every layout)"),
            ("volumes", "str", "volume rule: uniform (dx) or voronoi (half-gaps)"),
            ("cond_limit", "float", "bound on the scaled condition number"),
            ("singular", "str", "singular policy of the scene")),
@@ -107,11 +115,24 @@ COLUMNS: tuple[Column, ...] = (
                              "NaN)"),
            ("rmse_finite", "float", "root mean square error over the finite particles"),
            ("rmse_interior", "float", "root mean square error over the particles whose "
-                                      "support fits in [a, b]"),
+                                      "support crosses no face of the domain"),
+           ("rmse_face", "float", "root mean square error over the particles whose support "
+                                  "crosses one face (NaN: none)"),
+           ("rmse_edge_corner", "float", "root mean square error over the particles whose "
+                                         "support crosses two or more faces (NaN: none)"),
            ("max_error", "float", "largest absolute error"),
            ("l1", "float", "mean absolute error")),
     *_cols("diagnostic",
-           ("n_interior", "int", "particles whose support fits in [a, b]"),
+           ("n_interior", "int", "particles whose support crosses no face (-1: not recorded, "
+                                 "older table)"),
+           ("n_face", "int", "particles whose support crosses one face (-1: not recorded)"),
+           ("n_edge_corner", "int", "particles whose support crosses two or more faces (-1: "
+                                    "not recorded)"),
+           ("max_error_class", "str", "class of the particle with the largest error: "
+                                      "interior, face or edge_corner"),
+           ("max_error_x", "float", "position of the largest error, axis 0"),
+           ("max_error_y", "float", "position of the largest error, axis 1 (NaN in 1D)"),
+           ("max_error_z", "float", "position of the largest error, axis 2 (NaN below 3D)"),
            ("n_nonfinite", "int", "particles with a non-finite gradient"),
            ("n_singular", "int", "flagged particles (any flag)"),
            ("n_few", "int", "particles flagged for too few neighbours"),
@@ -122,7 +143,9 @@ COLUMNS: tuple[Column, ...] = (
            ("nbr_min", "int", "fewest neighbours of a particle, itself included"),
            ("nbr_max", "int", "most neighbours of a particle"),
            ("n_pairs", "int", "ordered pairs visited"),
-           ("roundoff_floor", "float", "estimated round-off level of the error")),
+           ("roundoff_floor", "float", "estimated round-off level of the error"),
+           ("mem_bytes", "int", "estimated peak memory of the case on one thread, bytes "
+                                "(sphconv.sizes.memory_estimate)")),
     *_cols("timing",
            ("time_s", "float", "median run time of one evaluation, seconds (over the "
                                "timed samples, each a calibrated loop: sphconv.timing)"),
@@ -166,7 +189,7 @@ ERROR_COLUMNS = columns_of("error")
 #: case column but the resolution (dx), the seed and the function's name and parameters
 #: (its label ``function`` says both); in this order, which orders the points tables.
 SERIES_KEYS = ("scene", "function", "method", "kernel", "kappa", "eta", "layout",
-               "layout_params", "volumes", "a", "b", "cond_limit", "singular")
+               "layout_params", "volumes", "dim", "a", "b", "box", "cond_limit", "singular")
 _BY_NAME = {c.name: c for c in COLUMNS}
 
 
@@ -238,7 +261,26 @@ def _v2_timing(df):
     return df
 
 
-_UPGRADES = {1: _v1_layout_params, 2: _v2_timing}
+#: 3 -> 4: the columns schema 4 added, with their value in an older (1D) table.
+_V3_NEW = {"dim": 1, "box": "", "rmse_face": math.nan, "rmse_edge_corner": math.nan,
+           "n_face": -1, "n_edge_corner": -1, "max_error_class": "", "max_error_x": math.nan,
+           "max_error_y": math.nan, "max_error_z": math.nan, "mem_bytes": -1}
+
+
+def _v3_dims(df):
+    """3 -> 4: the columns of 2D and 3D, each where schema 4 puts it, with the value
+    of :data:`_V3_NEW` (1D, not recorded)."""
+    df = df.copy()
+    order = [c.name for c in COLUMNS]
+    for name, value in _V3_NEW.items():
+        if name in df.columns:
+            continue
+        before = [c for c in order[:order.index(name)] if c in df.columns]
+        df.insert(df.columns.get_loc(before[-1]) + 1 if before else 0, name, value)
+    return df
+
+
+_UPGRADES = {1: _v1_layout_params, 2: _v2_timing, 3: _v3_dims}
 #: Schema versions this code reads (older ones are upgraded by :func:`upgrade`).
 READABLE_VERSIONS = tuple(range(1, SCHEMA_VERSION + 1))
 
@@ -250,6 +292,8 @@ def infer_version(columns) -> int:
         return 1
     if "time_s" in columns and "loops" not in columns:
         return 2
+    if "rmse" in columns and "dim" not in columns:
+        return 3
     return SCHEMA_VERSION
 
 

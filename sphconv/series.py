@@ -13,13 +13,13 @@ from __future__ import annotations
 import json
 
 from .schema import SERIES_KEYS
-from .particles import layout_param_defaults
+from .particles_nd import layout_param_defaults_nd
 
 __all__ = ["LAYOUT_PARAM_KEYS", "LAYOUT_PARAMS_COLUMN", "reader_keys", "expand_layout_params"]
 
 #: The layout parameters a selection may name and a legend may show: every parameter
 #: of every layout of the registry (sphconv.particles.LAYOUTS), in registry order.
-LAYOUT_PARAM_KEYS = tuple(layout_param_defaults())
+LAYOUT_PARAM_KEYS = tuple(layout_param_defaults_nd())
 #: The JSON column that may hold them ({"jitter": 0.25, ...}).
 LAYOUT_PARAMS_COLUMN = "layout_params"
 

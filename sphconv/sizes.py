@@ -25,14 +25,17 @@ import math
 
 from .limits import MAX_DX_LEVELS, MAX_ROWS
 from .particles import SpacingTooFine, n_intervals
+from .particles_nd import n_intervals_nd
 from .validate import check_keys, fail, integer, listed, number
 
-__all__ = ["dx_levels", "check_product", "check_support", "scene_rows"]
+__all__ = ["dx_levels", "check_product", "check_support", "scene_rows", "bytes_per_particle",
+           "memory_estimate"]
 
 
 def dx_levels(key: str, v, domain, layout, layout_params) -> tuple[float, ...]:
     """The spacings of ``v`` (a list, or a ``{ start, ratio, levels }`` rule at ``key``),
-    each checked on ``domain`` by :func:`sphconv.particles.n_intervals` and by the
+    each checked on ``domain`` (``(a, b)``, or ``(lo, hi)`` tuples per axis in 2D and 3D)
+    by :func:`sphconv.particles.n_intervals` (per axis) and by the
     ``layout`` entry's ``check_size`` for every JSON text of ``layout_params``.
 
     A failing list item is named ``key[i]``.  A rule blames ``key.start`` for its first
@@ -75,9 +78,10 @@ class _TooMany(ValueError):
 
 
 def _check_level(domain, d, layout, layout_params) -> None:
+    """``domain``: ``(a, b)`` in 1D, ``(lo, hi)`` tuples per axis in 2D and 3D."""
     a, b = domain
     try:
-        n = n_intervals(a, b, d)
+        n = n_intervals_nd(a, b, d) if isinstance(a, tuple) else n_intervals(a, b, d)
     except SpacingTooFine as e:
         raise _TooMany(str(e)) from None
     for text in layout_params:
@@ -123,3 +127,34 @@ def scene_rows(scene) -> dict:
             "(method, eta)": sum(len(scene.eta[m]) for m in scene.methods),
             "dx": len(scene.dx), "kernels": len(scene.kernels),
             "layout parameter sets": len(scene.layout_params), "seeds": len(scene.seeds)}
+
+
+#: Bytes per particle a 1D case holds at its peak (positions, volumes, field, exact
+#: gradient, gradient, cond, flag, neighbour windows and counts, timing copies).
+BYTES_PER_PARTICLE_1D = 112
+
+
+def bytes_per_particle(dim: int) -> int:
+    """What a case holds per particle at its peak, in bytes.  1D:
+    :data:`BYTES_PER_PARTICLE_1D`.  2D and 3D (the cells engine, ``sphconv.api_nd``):
+    positions twice (the caller's and the cell-ordered copy, 16 d), volumes twice (16),
+    the field twice (16), exact gradient, gradient and the engine's cell-ordered
+    gradient (24 d), cond (8), flag (1), neighbour counts (8) and the cell list's order
+    and cell index (16): ``40 d + 65``, 145 in 2D and 185 in 3D; results/bench measured
+    a peak of 122 bytes per particle for rk2 in 3D without the caller's arrays."""
+    return BYTES_PER_PARTICLE_1D if dim == 1 else 40 * dim + 65
+
+
+def memory_estimate(n_particles: int, dim: int, basis: int = 1, threads: int = 1,
+                    support: float = 0.0) -> int:
+    """Estimated peak bytes of one case: ``n_particles * bytes_per_particle(dim)`` plus,
+    in 2D and 3D, each thread's gather scratch (``sphconv.methods.cells``): one slot per
+    candidate of a cell's stencil of 3^d cells of edge R, about ``(3 support)^d`` on a
+    lattice for a support radius of ``support`` spacings (``kappa eta``), each slot
+    holding the offsets, weights and the method's ``basis`` values, ``8 (2 d + 2 +
+    basis)`` bytes."""
+    total = int(n_particles) * bytes_per_particle(dim)
+    if dim > 1:
+        slots = math.ceil((3.0 * float(support)) ** dim)
+        total += int(threads) * slots * 8 * (2 * dim + 2 + int(basis))
+    return total

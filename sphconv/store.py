@@ -45,6 +45,8 @@ import json
 import os
 from pathlib import Path
 
+import numpy as np
+
 from .errors import UserError
 from .fileio import (WriteError, append_line, atomic_write, atomic_write_text, make_dirs,
                      read_error, write_error)
@@ -219,14 +221,33 @@ class Store:
     def particles_path(self, key: str) -> Path:
         return self.root / "particles" / f"{key}.parquet"
 
-    def write_particles(self, key, x, vol, f, exact, res):
+    def write_particles(self, key, x, vol, f, exact, res, classes=None):
+        """particles/<key>.parquet: one row per particle (columns: the README's
+        "Per-particle files").  1D: x, volume, f, exact, gradient, error (signed), cond,
+        flag, n_neighbours, class; 2D and 3D: x, y, (z), volume, f, gradient_<axis>,
+        exact_<axis>, error (the norm of the vector error), cond, flag, n_neighbours,
+        class."""
         import pandas as pd
 
+        from .norms import CLASSES, particle_errors
+
         make_dirs(self.root / "particles", _RESUME)
-        df = pd.DataFrame({"x": x, "volume": vol, "f": f, "exact": exact, "gradient": res.grad,
-                           "error": res.grad - exact, "cond": res.cond, "flag": res.flag,
-                           "n_neighbours": res.n_neighbours})
-        atomic_write(self.particles_path(key), _parquet_writer(df), _RESUME)
+        cols: dict = {}
+        if x.ndim == 1:
+            cols.update(x=x, volume=vol, f=f, exact=exact, gradient=res.grad,
+                        error=res.grad - exact)
+        else:
+            axes = "xyz"[:x.shape[1]]
+            cols.update({a: x[:, k] for k, a in enumerate(axes)})
+            cols.update(volume=vol, f=f)
+            cols.update({f"gradient_{a}": res.grad[:, k] for k, a in enumerate(axes)})
+            cols.update({f"exact_{a}": exact[:, k] for k, a in enumerate(axes)})
+            with np.errstate(invalid="ignore", over="ignore"):
+                cols["error"] = particle_errors(res.grad - exact)
+        cols.update(cond=res.cond, flag=res.flag, n_neighbours=res.n_neighbours)
+        if classes is not None:
+            cols["class"] = np.asarray(CLASSES)[np.minimum(np.asarray(classes), 2)]
+        atomic_write(self.particles_path(key), _parquet_writer(pd.DataFrame(cols)), _RESUME)
 
     def write_tables(self, rows: list[dict], study, extra: dict | None = None):
         """Write cases.parquet, cases.csv (one row per dict of ``rows``) and the manifest,

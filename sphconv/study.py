@@ -29,18 +29,19 @@ from .api import bind, prepare
 from .config import Scene, Study
 from .fields import FieldSpec, make_field
 from .kernels import get_kernel
-from .particles import get_layout, make_particles, n_intervals
+from .methods import METHODS
+from .norms import error_norms, roundoff_floor
+from .particles import make_particles, n_intervals
+from .particles_nd import layout_for, n_intervals_nd, shepard_volumes
 from .policy import apply_policy
 from .schema import COLUMNS, failed_row, result_row
+from .sizes import memory_estimate
 from .statuses import FLAG_FEW, FLAG_ILLCOND, FLAG_OVERFLOW, FLAG_SINGULAR, ROUNDOFF_FACTOR
 from .threads import limit_threads
 from .timing import Timing, measure
 
 __all__ = ["Case", "expand", "evaluate_case", "compute_group", "group_cases", "by_windows",
            "failed_case_row", "code_version"]
-
-_EPS = np.finfo(np.float64).eps
-
 
 @functools.cache
 def code_version() -> str:
@@ -73,8 +74,23 @@ class _CaseMethods:
 
     @property
     def particles_key(self) -> tuple:
-        """Cases with equal keys have the same particles."""
-        return (self.layout, self.layout_params, self.seed, self.a, self.b, self.dx, self.volumes)
+        """Cases with equal keys have the same positions (Shepard volumes, which depend on
+        h, are computed per neighbour windows: ``compute_group``)."""
+        return (self.layout, self.layout_params, self.seed, self.dim, self.a, self.b,
+                self.box, self.dx, self.volumes)
+
+    @property
+    def lo_hi(self) -> tuple:
+        """The domain: ``(a, b)`` in 1D, ``(lo, hi)`` tuples per axis in 2D and 3D."""
+        if self.dim == 1:
+            return self.a, self.b
+        axes = json.loads(self.box)
+        return tuple(float(v[0]) for v in axes), tuple(float(v[1]) for v in axes)
+
+    @property
+    def layout_entry(self):
+        """The layout's registry entry in this case's dimension."""
+        return layout_for(self.layout, self.dim)
 
     @property
     def windows_key(self) -> tuple:
@@ -87,8 +103,17 @@ class _CaseMethods:
 
     @property
     def n_particles(self) -> int:
-        return get_layout(self.layout).count(n_intervals(self.a, self.b, self.dx),
-                                             self.layout_kwargs)
+        lo, hi = self.lo_hi
+        n = n_intervals(lo, hi, self.dx) if self.dim == 1 else n_intervals_nd(lo, hi, self.dx)
+        return self.layout_entry.count(n, self.layout_kwargs)
+
+    def memory(self, threads: int = 1) -> int:
+        """Estimated peak bytes (``sphconv.sizes.memory_estimate``) with ``threads``
+        threads' scratch (the rows record one thread's, so that they do not depend on
+        the machine's core count)."""
+        m, d = METHODS[self.method], self.dim
+        basis = {"one": 1, "linear": d}.get(m.need) or math.comb(m.order + d, d)
+        return memory_estimate(self.n_particles, d, basis, threads, self.kappa * self.eta)
 
     def field(self) -> FieldSpec:
         return make_field(self.function_name, **json.loads(self.function_params))
@@ -110,7 +135,9 @@ Case = make_dataclass(
 
 
 def _scene_cases(scene: Scene):
-    vol = scene.volumes or ("uniform" if get_layout(scene.layout).uniform_volumes else "voronoi")
+    entry = layout_for(scene.layout, scene.dim)
+    vol = scene.volumes or ("uniform" if entry.uniform_volumes else "voronoi")
+    box = json.dumps([list(ab) for ab in scene.box]) if scene.dim > 1 else ""
     for fspec in scene.functions:
         for method in scene.methods:
             for eta in scene.eta[method]:
@@ -125,8 +152,8 @@ def _scene_cases(scene: Scene):
                                     function_params=fspec.params_json, method=method,
                                     kernel=kname, kappa=float(kappa), eta=float(eta),
                                     layout=scene.layout, layout_params=layout_params,
-                                    seed=int(seed), a=scene.domain[0], b=scene.domain[1],
-                                    dx=float(dx), volumes=vol,
+                                    seed=int(seed), dim=scene.dim, a=scene.domain[0],
+                                    b=scene.domain[1], box=box, dx=float(dx), volumes=vol,
                                     cond_limit=float(scene.cond_limit),
                                     singular=scene.singular)
 
@@ -144,23 +171,15 @@ def expand(study: Study):
 # --------------------------------------------------------------- evaluation
 
 
-def _rms(e):
-    """Root mean square of ``e``; NaN if empty.  Where the squares overflow although every
-    value is finite (errors above ~1e154), the same mean is taken of ``e / max|e|`` and
-    scaled back, so a finite error never has an infinite RMS."""
-    if not e.size:
-        return math.nan
-    with np.errstate(over="ignore"):
-        r = float(np.sqrt(np.mean(e * e)))
-    if math.isinf(r) and np.isfinite(e).all():
-        m = float(np.max(np.abs(e)))
-        r = m * float(np.sqrt(np.mean((e / m) ** 2)))
-    return r
+def evaluate_case(case: Case, prepared, f, exact, timing: Timing, x=None, classes=None):
+    """Run and time one case on prepared particles; return ``(row, result)``.
 
-
-def evaluate_case(case: Case, prepared, f, exact, timing: Timing):
-    """Run and time one case on prepared particles; return ``(row, result)``."""
-    x = prepared.x
+    ``x``: the positions in the order of ``f`` and ``exact`` (default ``prepared.x``,
+    which is that order in 1D; the 2D/3D ``prepared.x`` is in cell order);
+    ``classes``: each particle's class (:func:`particle_classes`; computed if None)."""
+    x = prepared.x if x is None else x
+    if classes is None:
+        classes = particle_classes(case, x, prepared.radius)
     call, res = bind(case.method, prepared, f, case.cond_limit)
     fixed = {"n": 0, "used": "", "grad": None}
 
@@ -178,27 +197,21 @@ def evaluate_case(case: Case, prepared, f, exact, timing: Timing):
         raise RuntimeError("repeated evaluations gave different results")
     with np.errstate(all="ignore"):  # inf and NaN are counted below, never warned about
         err = grad - exact
-        finite = np.isfinite(grad)
-        radius = prepared.radius
-        interior = (x - case.a >= radius) & (case.b - x >= radius)
+        finite = np.isfinite(grad) if grad.ndim == 1 else np.isfinite(grad).all(axis=1)
         cond = res.cond[~np.isnan(res.cond)]
         cond_max = float(np.max(cond)) if cond.size else math.nan
-        floor = _roundoff_floor(prepared, f, case.h, cond)
-        n_sing = res.n_singular
-        n_nonfinite = int(np.count_nonzero(~finite))
-        rmse_finite = _rms(err[finite])
-        status = _status(res.flag, finite, fixed["n"], rmse_finite, floor)
-        norms = dict(rmse=_rms(err), rmse_finite=rmse_finite, rmse_interior=_rms(err[interior]),
-                     max_error=float(np.max(np.abs(err))), l1=float(np.mean(np.abs(err))))
+        floor = roundoff_floor(prepared, f, case.h, cond)
+        norms = error_norms(err, classes, x)
+        status = _status(res.flag, finite, fixed["n"], norms["rmse_finite"], floor)
     row = result_row(
-        n_particles=int(x.size), h=case.h,
-        **norms, n_interior=int(np.count_nonzero(interior)),
-        n_nonfinite=n_nonfinite, n_singular=n_sing,
+        n_particles=int(x.shape[0]), h=case.h, **norms,
+        n_nonfinite=int(np.count_nonzero(~finite)), n_singular=res.n_singular,
         n_few=int(np.count_nonzero(res.flag == FLAG_FEW)),
         n_overflow=int(np.count_nonzero(res.flag == FLAG_OVERFLOW)),
         n_illcond=int(np.count_nonzero((res.flag == FLAG_SINGULAR) | (res.flag == FLAG_ILLCOND))),
         cond_max=cond_max, nbr_min=int(res.n_neighbours.min()), nbr_max=int(res.n_neighbours.max()),
         n_pairs=prepared.neighbours.n_pairs, roundoff_floor=floor,
+        mem_bytes=case.memory(),
         time_s=timed.median, time_min_s=timed.min, time_max_s=timed.max,
         time_iqr_s=timed.iqr, repeats=timed.samples, loops=timed.loops,
         time_unstable=int(timed.unstable), compile_s=max(0.0, timed.first_s - timed.median),
@@ -209,16 +222,12 @@ def evaluate_case(case: Case, prepared, f, exact, timing: Timing):
     return row, res
 
 
-def _roundoff_floor(prepared, f, h, cond) -> float:
-    """Estimated round-off level of the error: each particle's sums carry about eps *
-    max|f| * sum|b_j| / h, with sum|b_j| ~ 2 norm w(0) for any kernel, amplified by the
-    RMS condition number.  NaN where it is not finite (a field near the largest double:
-    then no error is "at round-off")."""
-    fin = cond[np.isfinite(cond)]
-    amp = float(np.sqrt(np.mean(fin * fin))) if fin.size else 1.0
-    floor = (_EPS * float(np.max(np.abs(f))) * 2.0 * prepared.norm
-             * float(prepared.kernel.w(0.0)) / h * max(1.0, amp))
-    return floor if math.isfinite(floor) else math.nan
+def particle_classes(case: Case, x, radius: float) -> np.ndarray:
+    """Each particle's class (0 interior, 1 face, 2 edge_corner): the faces of the
+    case's domain its support ball of ``radius`` crosses, as the layout's
+    ``classify`` counts them (NOTES-nd.md, "Errors")."""
+    lo, hi = case.lo_hi
+    return np.asarray(case.layout_entry.classify(x, lo, hi, radius), dtype=np.int8)
 
 
 def _status(flag, finite, n_fixed, rmse_finite, floor) -> str:
@@ -265,17 +274,18 @@ def compute_group(cases, timings, threads, want_particles=(), on_start=None):
     """Compute one group of cases sharing particles; yield ``(case, row, payload)``.
 
     Particles are built once, neighbour windows once per (kernel, kappa, eta), each
-    field once.  An exception fails only the cases it touches (status "failed").
-    ``payload`` holds the per-particle arrays for the cases in ``want_particles``.
-    ``on_start(case)``, if given, is called as each case starts (before its set-up).
-    Everything here is plain data in and out, so an executor may run it elsewhere.
+    field once (Shepard volumes, which depend on h, once per windows).  An exception
+    fails only the cases it touches (status "failed").  ``payload`` holds the
+    per-particle arrays ``(x, vol, f, exact, res, classes)`` for the cases in
+    ``want_particles``.  ``on_start(case)``, if given, is called as each case starts
+    (before its set-up).  Everything here is plain data in and out, so an executor
+    may run it elsewhere.
     """
     first = cases[0]
     if on_start is not None:
         on_start(first)
     try:
-        x, vol = make_particles(first.layout, first.a, first.b, first.dx, seed=first.seed,
-                                volumes=first.volumes, **first.layout_kwargs)
+        x, vol = _positions(first)
     except Exception as exc:  # a failed set-up fails its cases, the run goes on
         for c in cases:
             yield c, failed_case_row(c, exc, threads), None
@@ -284,7 +294,10 @@ def compute_group(cases, timings, threads, want_particles=(), on_start=None):
     for group in by_windows(cases):
         c0 = group[0]
         try:
+            if c0.volumes == "shepard":
+                vol = shepard_volumes(x, c0.h, c0.kernel, c0.kappa)
             prep, prep_exc = prepare(x, vol, c0.h, c0.kernel, c0.kappa), None
+            classes = particle_classes(c0, x, prep.radius)
         except Exception as exc:
             prep, prep_exc = None, exc
         for c in group:
@@ -298,12 +311,20 @@ def compute_group(cases, timings, threads, want_particles=(), on_start=None):
                 if fkey not in fields:
                     fields[fkey] = c.field()(x)
                 f, exact = fields[fkey]
-                row, res = evaluate_case(c, prep, f, exact, timings[c])
+                row, res = evaluate_case(c, prep, f, exact, timings[c], x, classes)
                 if c in want_particles:
-                    payload = (x, vol, f, exact, res)
+                    payload = (x, vol, f, exact, res, classes)
             except (KeyboardInterrupt, MemoryError):
                 raise
             except Exception as exc:
                 row = failed_case_row(c, exc, threads)
             yield c, row, payload
 
+
+def _positions(case: Case):
+    """The case's particles, ``make_particles`` on its layout and domain (uniform volumes
+    where the case's are Shepard's: those are computed per h)."""
+    lo, hi = case.lo_hi
+    vol = "uniform" if case.volumes == "shepard" else case.volumes
+    return make_particles(case.layout, lo, hi, case.dx, dim=case.dim, seed=case.seed,
+                          volumes=vol, **case.layout_kwargs)

@@ -174,7 +174,7 @@ def test_derivative_matches_complex_step(name, params):
 
 def test_fields_return_float64_of_the_input_shape():
     x = np.linspace(0.0, 2.0, 12).reshape(3, 4)
-    for name in FIELDS:
+    for name in (n for n, fld in FIELDS.items() if fld.dims == (1,)):  # nD: test_fields_nd.py
         f, d = make_field(name)(x)
         assert f.dtype == d.dtype == np.float64 and f.shape == d.shape == (3, 4)
 

@@ -233,6 +233,6 @@ def test_a_new_layout_is_one_registry_entry(monkeypatch):
     # total is within ~21 eps = 4.7e-15 of b - a; 1e-14 leaves a factor of two.
     assert vol.sum() == pytest.approx(2.0, rel=1e-14)
     case = Case("f", "power", "{}", "sph", "cubic_spline", 2.0, 1.0, "stretched",
-                REGISTRY["stretched"].params_json(power=2.0), 0, 0.0, 2.0, 0.1, "voronoi",
-                1e12, "nan")
+                REGISTRY["stretched"].params_json(power=2.0), 0, 1, 0.0, 2.0, "", 0.1,
+                "voronoi", 1e12, "nan")
     assert case.layout_kwargs == {"power": 2.0} and case.n_particles == x.size

@@ -14,9 +14,9 @@ verdict is "fail".
 
 The package: :mod:`~sphconv.claims.schema` (the vocabulary below and
 :func:`validate_expectation`), :mod:`~sphconv.claims.kinds` (one function per kind,
-:func:`evaluate`, :func:`check`), :mod:`~sphconv.claims.select` (selections and the
-texts of a verdict) and :mod:`~sphconv.claims.report` (:func:`format_check`,
-:func:`markdown_report`).
+:func:`evaluate`, :func:`check`; ``cheapest`` in :mod:`~sphconv.claims.cheapest`),
+:mod:`~sphconv.claims.select` (selections and the texts of a verdict) and
+:mod:`~sphconv.claims.report` (:func:`format_check`, :func:`markdown_report`).
 
 Keys every kind accepts
 -----------------------
@@ -81,6 +81,16 @@ Kinds
                   equals ``expected`` is best, in each combination of the other keys:
                   the highest slope for quantity "slope"/"slope_all" (default "slope"),
                   the lowest value at every common dx for an error column or time_s.
+``cheapest``      the value of ``across`` (default "method"; e.g. "eta") that reaches
+                  ``target`` (an error value, required) most cheaply is one of
+                  ``expected`` (a value or a list): among the selected seed-aggregated
+                  points (broken statuses never count) whose ``column`` (or
+                  ``quantity``, the same key here; default rmse) is <= ``target``, the
+                  smallest time_s wins, per function as in cheapest.md.  ``measured``
+                  names the winner (method, eta, dx, N, time) and the runner-up (the
+                  fastest point of another ``across`` value) and says when the ranking
+                  by time is unreliable (cheapest.md's marks).  A target nobody
+                  reaches fails, with the smallest error reached.  Uses every dx.
 
 Examples (one per kind)::
 
@@ -135,6 +145,13 @@ Examples (one per kind)::
     expected = 3.0
     quantity = "rmse"
     dx = "finest"
+
+    [[scenes.expect]]
+    kind = "cheapest"
+    claim = "In 2D, rk1 reaches an RMSE of 1e-6 at the least cost"
+    target = 1e-6
+    across = "method"
+    expected = ["rk1", "kgc"]
 """
 from __future__ import annotations
 

@@ -20,6 +20,7 @@ from ..store import read_cases, read_manifest
 from ..series import expand_layout_params
 from ..statuses import BROKEN_STATUSES
 from ..util import fmt_value as fmt
+from .cheapest import _k_cheapest
 from .schema import KINDS, SLOPE_QUANTITIES, validate_expectation
 from .select import (case_rows, describe, dx_text, dxkey, fit, groups, join, match,
                      points_of, qvalue, slope_text, slopes_of, statuses, varying)
@@ -246,9 +247,10 @@ def _agree_factor(e, g, pts):
     if rows.empty:
         return False, "no common dx outside round-off"
     vals = rows.to_numpy(dtype=float)
+    finite = np.isfinite(vals).all(axis=1)
+    ratio = np.full(vals.shape[0], np.nan)  # a row with a NaN has no ratio
     with np.errstate(divide="ignore", invalid="ignore"):
-        ratio = np.nanmax(vals, axis=1) / np.nanmin(vals, axis=1)
-    ratio[~np.isfinite(vals).all(axis=1)] = np.nan
+        ratio[finite] = vals[finite].max(axis=1) / vals[finite].min(axis=1)
     ok, bits = True, []
     if np.isnan(ratio).any():
         ok = False
@@ -368,7 +370,7 @@ def _k_best(e, d):
 
 CHECKS = {"slope": _k_slope, "max_rmse": _k_max_rmse, "exact": _k_exact, "agree": _k_agree,
           "singular": _k_singular, "not_converge": _k_not_converge, "compare": _k_compare,
-          "best": _k_best}
+          "best": _k_best, "cheapest": _k_cheapest}
 assert tuple(CHECKS) == KINDS
 
 

@@ -50,6 +50,15 @@ def _select(v, key):
     return out
 
 
+def _scalars(v, key):
+    """One string or number, or a non-empty list of them (the values that may win)."""
+    if isinstance(v, (list, tuple)):
+        if not v:
+            fail(key, "expected a value or a non-empty list of values; got []")
+        return [_scalar(x, f"{key}[{i}]") for i, x in enumerate(v)]
+    return _scalar(v, key)
+
+
 def _range(v, key):
     lo, hi = pair(v, key, form="[lo, hi]", allow_inf=True)
     if lo > hi:
@@ -119,6 +128,10 @@ _SPEC = {
     "best": ({"select": _select, "column": _column, "dx": _dx, "across": _group_key,
               "expected": _scalar, "quantity": _quantity},
              ("expected",), {"column": "rmse", "across": "eta", "quantity": "slope"}),
+    # quantity is another name of column here (an error column): stored as column
+    "cheapest": ({"select": _select, "column": _column, "quantity": _column,
+                  "across": _group_key, "expected": _scalars, "target": _positive},
+                 ("target", "expected"), {"column": "rmse", "across": "method"}),
 }
 #: The kinds of expectation, in the order the docstring of sphconv.claims explains them.
 KINDS = tuple(_SPEC)
@@ -163,7 +176,7 @@ def validate_expectation(entry, key: str) -> dict:
             out[k] = fn(entry[k], f"{key}.{k}")
         elif k in defaults:
             out[k] = defaults[k]
-    _check_combination(out, key)
+    _check_combination(out, key, entry)
     return out
 
 
@@ -194,9 +207,16 @@ def _common_keys(entry, key, kind) -> dict:
     return out
 
 
-def _check_combination(out, key):
-    """Rules between keys: agree needs a bound; slope quantities use every dx; margin."""
+def _check_combination(out, key, entry):
+    """Rules between keys: agree needs a bound; slope quantities use every dx; margin;
+    cheapest's quantity is its column."""
     kind = out["kind"]
+    if kind == "cheapest" and "quantity" in out:
+        q = out.pop("quantity")
+        if "column" in entry and out["column"] != q:
+            fail(f"{key}.quantity", f"quantity {q!r} and column {out['column']!r} name two "
+                                    "error columns; give one")
+        out["column"] = q
     if kind == "agree" and "factor" not in out and "slope_tol" not in out:
         fail(key, "kind 'agree' needs factor (ratio of errors) or slope_tol (slope spread), "
                   "or both")
