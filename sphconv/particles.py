@@ -229,6 +229,24 @@ class Layout:
         (``'{}'`` for a layout without parameters); the same set gives the same text."""
         return json.dumps(self.check_params(params), sort_keys=True)
 
+    def classify(self, x, lo, hi, radius) -> np.ndarray:
+        """The error class of every particle (NOTES-nd.md, "Errors"): how many faces of
+        the box its support ball of ``radius`` crosses, capped at 2 (0 interior, 1 face,
+        2 edge_corner), as int8 of length N.  A face is crossed when the distance to it
+        is below ``radius``; ``x - lo >= radius`` (a ball that touches a face) is not.
+
+        ``x`` (N,) with ``lo``, ``hi`` the two ends (floats), or (N, d) with ``lo``,
+        ``hi`` one end per axis; in 1D, class 0 is exactly ``(x - lo >= radius) & (hi -
+        x >= radius)``.  This is the box rule; a layout with another boundary overrides it.
+        """
+        x = np.asarray(x, dtype=np.float64)
+        pts = x[:, None] if x.ndim == 1 else x
+        lo = np.atleast_1d(np.asarray(lo, dtype=np.float64))
+        hi = np.atleast_1d(np.asarray(hi, dtype=np.float64))
+        faces = ((~(pts - lo >= radius)).sum(axis=1, dtype=np.int64)
+                 + (~(hi - pts >= radius)).sum(axis=1, dtype=np.int64))
+        return np.minimum(faces, 2).astype(np.int8)
+
 
 # ------------------------------------------------------------------ the layouts
 

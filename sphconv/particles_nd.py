@@ -26,11 +26,32 @@ axis).  Every axis must hold a whole number ``n_k = (b_k - a_k) / dx`` of interv
                 face, a corner particle moves along no axis it touches).
 * ``random``    uniform in the box, seeded, as many particles as ``nodes``.
 
+The stress layouts (issue 14; arithmetic in :mod:`sphconv.particles_stress`):
+
+* ``ball``      the nodes of the box inside its largest inscribed ball (a disc in 2D):
+                ``sum_k (2 i_k - n_k)^2 <= m^2``, ``m = min_k n_k``, decided exactly in
+                index units; a curved free surface.  Needs 2 intervals on every axis.
+                Its error classes are its own (``classify``): face within the support
+                radius of the sphere, interior otherwise; the box faces bound nothing.
+* ``stretched`` anisotropic spacing: ``dx`` along axis 0, ``aspect dx`` along every
+                other axis, which must hold a whole number ``(b_k - a_k) / (aspect
+                dx)`` of it (as well as of dx, like every layout); ``prod(n_k' + 1)``
+                particles for those counts, volume ``dx (aspect dx)^(d-1)``.  dx (and
+                so ``h = eta dx`` in a study) is the axis-0 spacing: a support of
+                radius ``kappa h`` spans ``kappa eta / aspect`` spacings across axis >= 1.
+* ``pinched``   the nodes lattice plus a twin ``gap dx`` from a node, along (1, .., 1):
+                ``twins`` = centre (the middle node), face (the middle of the face x_0 =
+                a_0), corner (the corner a) or all three; the twins come last, ``prod(n_k
+                + 1) + 1`` (or + 3) particles.  ``gap`` is the 1D pinched parameter.
+                Needs 2 intervals on every axis; a twin that rounds onto its node is a
+                ValueError at build time.
+
 Order: the lattices list axis 0 fastest (``x`` within a row, rows by ``y``, planes by
 ``z``); ``random`` is in draw order.  Nothing is sorted: the neighbour search sorts.
 
 Volumes: ``"uniform"`` (the default) gives the lattice volume, ``dx^d`` (``dx dy`` on
-``hex``; ``dx^d`` too for jittered and random); ``"shepard"`` gives ``V_i = 1 / sum_j
+``hex``; ``dx^d`` too for jittered, random, ball and pinched; the product of the
+spacings on ``stretched``: :meth:`LayoutND.uniform_volume`); ``"shepard"`` gives ``V_i = 1 / sum_j
 W_ij``, the inverse SPH number density with the d-dimensional kernel (self included;
 :func:`shepard_volumes`), and needs ``h``.  ``"voronoi"`` is 1D only and refused here.
 
@@ -48,7 +69,9 @@ Adding a layout
 One :class:`LayoutND` entry in :data:`LAYOUTS_ND`: ``build(a, b, n, dx, rng, **params)
 -> x`` with ``a``, ``b``, ``n`` tuples (one item per axis), the
 :class:`sphconv.particles.LayoutParam` of each parameter (a name shared with a 1D layout
-keeps its 1D default), ``dims``, ``count`` and, if needed, ``limit`` and ``cell_volume``.
+keeps its 1D default: :func:`layout_param_defaults_nd` holds every name once), ``dims``,
+``count`` and, if needed, ``limit``, ``cell_volume`` (or ``param_volume``) and
+``classifier`` (the error classes, when the set's boundary is not the box).
 """
 from __future__ import annotations
 
@@ -59,13 +82,14 @@ from typing import Callable
 import numpy as np
 
 from .limits import MAX_PARTICLES
-from .particles import (_REAL, LAYOUTS, Layout, LayoutParam, SpacingTooFine, _cells, _finite,
-                        _nodes, _one_of, _real, n_intervals)
+from . import particles_stress as stress
+from .particles import (_GAP, _REAL, LAYOUTS, Layout, LayoutParam, SpacingTooFine, _cells,
+                        _finite, _nodes, _one_of, _real, layout_param_defaults, n_intervals)
 from .util import did_you_mean, lookup
 
 __all__ = ["LAYOUTS_ND", "LayoutND", "DIMS", "get_layout_nd", "layout_for", "check_dim",
            "box", "n_intervals_nd", "hex_rows", "check_volumes", "shepard_volumes",
-           "make_particles_nd"]
+           "make_particles_nd", "layout_param_defaults_nd"]
 
 #: The dimensions sphconv builds particles in.
 DIMS = (1, 2, 3)
@@ -88,11 +112,31 @@ class LayoutND(Layout):
 
     ``dims``: the dimensions it supports; ``count(n, params)``: particles for the
     per-axis interval counts ``n`` (a tuple, exact ints); ``cell_volume(dx, d)``: the
-    uniform volume; ``limit(n, params)``: a further arithmetic refusal, if any.
+    uniform volume, or ``param_volume(dx, d, params)`` when it depends on the parameters
+    (then ``cell_volume`` refuses: use :meth:`uniform_volume`); ``limit(n, params)``: a
+    further arithmetic refusal, if any; ``classifier(x, lo, hi, radius)``: the error
+    classes when the set's boundary is not the box (:meth:`classify`).
     """
 
     dims: tuple[int, ...] = (2, 3)
     cell_volume: Callable[[float, int], float] = lambda dx, d: dx ** d
+    param_volume: Callable[[float, int, dict], float] | None = None
+    classifier: Callable[..., np.ndarray] | None = None
+
+    def uniform_volume(self, dx: float, d: int, params: dict | None = None) -> float:
+        """The uniform volume of a particle for spacing ``dx`` in dimension ``d`` with the
+        layout's parameters (``None``: the defaults; checked)."""
+        if self.param_volume is None:
+            return float(self.cell_volume(dx, d))
+        return float(self.param_volume(dx, d, self.check_params(params or {})))
+
+    def classify(self, x, lo, hi, radius) -> np.ndarray:
+        """int8 (N,): 0 interior, 1 face, 2 edge_corner for x (N, d) in the box ``lo``,
+        ``hi`` (one end per axis) with support ``radius``: the box rule of
+        :meth:`sphconv.particles.Layout.classify`, or the layout's ``classifier``."""
+        if self.classifier is None:
+            return super().classify(x, lo, hi, radius)
+        return self.classifier(x, lo, hi, radius)
 
     def check_dim(self, dim: int) -> None:
         """ValueError when this layout does not support ``dim`` (naming the dims it does
@@ -194,6 +238,19 @@ _JITTER = LayoutParam("jitter", 0.25, _real("jitter", 0.0, 0.5, hi_open=True,
 _BASE = LayoutParam("base", "nodes", _one_of("jitter base", ("nodes", "cells")),
                     "the lattice that is jittered: nodes (face components stay) or cells")
 
+_ASPECT = LayoutParam("aspect", 4.0, _real("stretched aspect", 0.0, lo_open=True),
+                      "spacing of the axes >= 1 in units of dx (axis 0 is spaced dx)",
+                      sweep=True)
+_TWINS = LayoutParam("twins", "centre",
+                     _one_of("pinched twins", ("centre", "face", "corner", "all")),
+                     "the nodes that get a twin gap dx away: centre, face, corner or all")
+
+
+def _no_cell_volume(dx, d):
+    raise ValueError("the volume of layout 'stretched' depends on aspect: use "
+                     "LayoutND.uniform_volume(dx, d, params)")
+
+
 LAYOUTS_ND: dict[str, LayoutND] = {lay.name: lay for lay in (
     LayoutND("nodes", _nodes_nd, "tensor lattice a_k + i dx, prod(n_k + 1) particles",
              uniform_volumes=True, count=_nodes_count),
@@ -208,7 +265,32 @@ LAYOUTS_ND: dict[str, LayoutND] = {lay.name: lay for lay in (
              count=lambda n, p: (_nodes_count if p["base"] == "nodes" else _cells_count)(n, p)),
     LayoutND("random", _random_nd, "uniform in the box, as many as the nodes", seeded=True,
              uniform_volumes=True, count=_nodes_count),
+    LayoutND("ball", stress.ball, "the nodes inside the box's largest inscribed ball (a "
+             "disc in 2D): a curved free surface", uniform_volumes=True,
+             count=stress.ball_count, limit=stress.ball_limit,
+             classifier=stress.ball_classify),
+    LayoutND("stretched", stress.stretched, "spacing dx on axis 0, aspect dx on the others",
+             (_ASPECT,), uniform_volumes=True, count=stress.stretched_count,
+             limit=stress.stretched_limit,
+             cell_volume=_no_cell_volume, param_volume=stress.stretched_volume),
+    LayoutND("pinched", stress.pinched, "nodes plus twins gap dx from the centre, a face "
+             "or a corner node", (_GAP, _TWINS), uniform_volumes=True,
+             count=stress.pinched_count, limit=stress.pinched_limit),
 )}
+
+
+def layout_param_defaults_nd() -> dict:
+    """Every parameter name of every layout, 1D (:data:`sphconv.particles.LAYOUTS`) and
+    d >= 2 (:data:`LAYOUTS_ND`), with its default, 1D names first: the layout keys of a
+    study file in any dimension.  Raises if two layouts give one name two defaults."""
+    out = layout_param_defaults()
+    for lay in LAYOUTS_ND.values():
+        for p in lay.params:
+            if p.name in out and out[p.name] != p.default:
+                raise ValueError(f"layout parameter {p.name!r} has two defaults "
+                                 f"({out[p.name]!r} and {p.default!r})")
+            out.setdefault(p.name, p.default)
+    return out
 
 
 def get_layout_nd(name: str) -> LayoutND:
@@ -359,7 +441,7 @@ def make_particles_nd(layout, a, b, dx, *, dim, seed=0, volumes=None, h=None,
     rng = np.random.default_rng(seed)
     x = np.ascontiguousarray(entry.build(lo, hi, n, dx, rng, **checked), dtype=np.float64)
     if rule == "uniform":
-        vol = np.full(x.shape[0], float(entry.cell_volume(dx, dim)))
+        vol = np.full(x.shape[0], entry.uniform_volume(dx, dim, checked))
     else:
         vol = shepard_volumes(x, h, kernel, kappa)
     return x, vol

@@ -1,4 +1,4 @@
-"""The stability matrix: one row per scene of a stress study, one column per method.
+"""The stability matrix: one row per (scene, dim) of a stress study, one column per method.
 
 Each cell names the worst status over the scene's cases of that method, with how many
 cases had it, e.g. ``singular 5/10``; ``-`` where the scene did not run the method.
@@ -12,11 +12,15 @@ from .statuses import STATUS_LEGEND, worst_status
 
 
 def stability_matrix(cases) -> str:
-    """Markdown table of the worst status per (scene, method), with counts and a legend."""
+    """Markdown table of the worst status per (scene, dim, method), with counts and a
+    legend.  Rows are the (scene, dim) pairs in the order they first appear; ``dim`` is
+    the cases' ``dim`` column, 1 where the table has none (schema versions before 4)."""
     methods = list(dict.fromkeys(cases["method"]))
-    lines = ["| scene | " + " | ".join(methods) + " |",
-             "| --- | " + " | ".join("---" for _ in methods) + " |"]
-    for scene, grp in cases.groupby("scene", sort=False):
+    if "dim" not in cases.columns:
+        cases = cases.assign(dim=1)
+    lines = ["| scene | dim | " + " | ".join(methods) + " |",
+             "| --- | --- | " + " | ".join("---" for _ in methods) + " |"]
+    for (scene, dim), grp in cases.groupby(["scene", "dim"], sort=False):
         cells = []
         for m in methods:
             sub = grp[grp["method"] == m]
@@ -26,7 +30,7 @@ def stability_matrix(cases) -> str:
             worst = worst_status(sub["status"])
             n = int((sub["status"] == worst).sum())
             cells.append(worst if n == len(sub) else f"{worst} {n}/{len(sub)}")
-        lines.append(f"| {scene} | " + " | ".join(cells) + " |")
+        lines.append(f"| {scene} | {int(dim)} | " + " | ".join(cells) + " |")
     legend = "\n".join(f"- **{k}**: {v}" for k, v in STATUS_LEGEND.items())
     return "\n".join(lines) + "\n\n" + legend + "\n"
 

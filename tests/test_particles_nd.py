@@ -16,7 +16,10 @@ from sphconv.limits import MAX_PARTICLES
 from sphconv.particles import SpacingTooFine
 
 EPS = np.finfo(np.float64).eps
-ND_LAYOUTS = list(sphconv.LAYOUTS_ND)
+# The stress layouts (ball, stretched, pinched) have tests of their own:
+# tests/test_particles_nd_stress.py.
+STRESS_LAYOUTS = ("ball", "stretched", "pinched")
+ND_LAYOUTS = [k for k in sphconv.LAYOUTS_ND if k not in STRESS_LAYOUTS]
 # (layout, params) per dim, every layout and both jitter bases.
 CASES = {d: [(lay, {}) for lay in ND_LAYOUTS if d in sphconv.LAYOUTS_ND[lay].dims
              and lay != "jittered"] + [("jittered", {}), ("jittered", {"base": "cells"}),
@@ -70,8 +73,8 @@ def _case_ids(case):
 def test_every_nd_layout_is_covered_here(d):
     assert {"nodes", "cells", "jittered", "random"} <= set(ND_LAYOUTS)
     assert ("hex" in ND_LAYOUTS) and sphconv.LAYOUTS_ND["hex"].dims == (2,)
-    assert {lay for lay, _ in CASES[d]} == {k for k, v in sphconv.LAYOUTS_ND.items()
-                                             if d in v.dims}
+    assert {lay for lay, _ in CASES[d]} | set(STRESS_LAYOUTS) == {
+        k for k, v in sphconv.LAYOUTS_ND.items() if d in v.dims}
 
 
 @pytest.mark.parametrize("d", [2, 3])
@@ -102,7 +105,7 @@ def test_parameters_are_layout_params_sharing_the_1d_names_and_defaults():
     for lay in sphconv.LAYOUTS_ND.values():
         for p in lay.params:
             assert isinstance(p, sphconv.particles.LayoutParam), (lay.name, p)
-            assert p.name in one_d and one_d[p.name] == p.default, (lay.name, p.name)
+            assert one_d.get(p.name, p.default) == p.default, (lay.name, p.name)
     assert sphconv.LAYOUTS_ND["jittered"].check_params({}) == {"jitter": 0.25, "base": "nodes"}
     assert (sphconv.LAYOUTS_ND["jittered"].params_json(jitter=0.1, base="cells")
             == sphconv.LAYOUTS["jittered"].params_json(base="cells", jitter=0.1))
@@ -467,12 +470,12 @@ def test_particle_count_is_capped_before_anything_is_built():
         (("nodes", 0.0, 1.0, 2.0), {"dim": 2}, r"larger than the domain"),
         (("hex", 0.0, 1.0, 0.25), {"dim": 3},
          r"layout 'hex' supports dim 2 only; got dim=3 \(layouts for dim 3: nodes, cells, "
-         r"jittered, random\)"),
+         r"jittered, random, ball, stretched, pinched\)"),
         (("hex", 0.0, 1.0, 0.25), {}, r"layout 'hex' supports dim 2 only; got dim=1 "
                                       r"\(layouts for dim 1: nodes, cells, jittered, graded"),
         (("graded", 0.0, 1.0, 0.25), {"dim": 2}, r"layout 'graded' is 1D only; got dim=2 "
                                                  r"\(layouts for dim 2: nodes, cells, hex"),
-        (("pinched", 0.0, 1.0, 0.25), {"dim": 3}, r"'pinched' is 1D only"),
+        (("graded", 0.0, 1.0, 0.25), {"dim": 3}, r"'graded' is 1D only"),
         (("hexx", 0.0, 1.0, 0.25), {"dim": 2}, r"unknown layout .*did you mean 'hex'.*"
                                                r"allowed: nodes, cells, hex, jittered, random"),
         (("nodes", 0.0, 1.0, 0.25), {"dim": 2, "jitter": 0.1},

@@ -72,7 +72,7 @@ def test_large_offset_costs_digits_in_direct_sums(stress):
 def test_stability_matrix_names_every_scene(stress):
     text = stability_matrix(stress)
     for scene in stress.scene.unique():
-        assert f"| {scene} |" in text
+        assert f"| {scene} | 1 |" in text  # the dim column: this study is 1D
     assert "**singular**" in text
 
 
