@@ -14,6 +14,7 @@ import numpy as np
 import pandas as pd
 
 from .analysis import series_keys, work_precision
+from .figures import key_text
 from .particles import describe_layout_params
 from .statuses import BROKEN_STATUSES
 from .util import fmt_value
@@ -34,6 +35,10 @@ def cheapest_table(cases: pd.DataFrame | None, targets=(1e-2, 1e-4, 1e-6, 1e-8),
                    column: str = "rmse", points: pd.DataFrame | None = None) -> str:
     """Markdown: for each scene (and function) and error target, the fastest point reaching it.
 
+    When some point has ``dim`` other than 1 (an nD study, which may mix 2D and 3D
+    scenes), a ``dim`` column follows the scene and the rows are grouped by it too; a
+    1D table reads as before.
+
     A point reaches a target when its seed-aggregated ``column`` is at most the target;
     among those the smallest ``time_s`` wins (ties: the smaller error).  Singular,
     non-finite and failed points never count.  A target nobody reaches says so, with
@@ -46,19 +51,30 @@ def cheapest_table(cases: pd.DataFrame | None, targets=(1e-2, 1e-4, 1e-6, 1e-8),
            else points[points["column"] == column].reset_index(drop=True))
     if pts.empty:
         return f"_No cases with a {column} column._\n"
-    keys = [k for k in series_keys(pts) if k not in ("scene", "method", "eta", "function")]
+    nd = "dim" in pts.columns and bool((pd.to_numeric(pts["dim"], errors="coerce")
+                                         .fillna(1) != 1).any())
+    shown = ("scene", "method", "eta", "function", *(("dim",) if nd else ()))
+    keys = [k for k in series_keys(pts) if k not in shown]
     ok = pts[~pts["status"].isin(BROKEN_STATUSES) & np.isfinite(pts["value"])
              & np.isfinite(pts["time_s"])]
-    lines = [f"| scene | function | target {column} | method | eta | variant | dx | N | "
-             f"{column} | time | threads |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+    dim_head, dim_rule = ("dim | ", "---|") if nd else ("", "")
+    lines = [f"| scene | {dim_head}function | target {column} | method | eta | variant | dx | "
+             f"N | {column} | time | threads |",
+             f"|---|{dim_rule}---|---|---|---|---|---|---|---|---|---|"]
     marks = set()
-    group = [k for k in ("scene", "function") if k in pts.columns]
+    group = [k for k in ("scene", "dim", "function") if k in pts.columns
+             and (k != "dim" or nd)]
     for gvals, g in pts.groupby(group, dropna=False, sort=True):
         gvals = gvals if isinstance(gvals, tuple) else (gvals,)
         scene = gvals[0] if "scene" in group else ""
+        if nd:  # a study may mix 1D, 2D and 3D scenes: say which each row is
+            d = pd.to_numeric(gvals[group.index("dim")], errors="coerce")
+            scene = f"{scene} | {int(d) if d == d else '-'}"
         func = gvals[group.index("function")] if "function" in group else ""
         gok = ok.loc[ok.index.intersection(g.index)]
         varying = [k for k in keys if g[k].nunique(dropna=False) > 1]
+        if "box" in varying:  # the box holds a and b (the ends of axis 0)
+            varying = [k for k in varying if k not in ("a", "b")]
         for target in targets:
             hit = gok[gok["value"] <= target]
             if hit.empty:
@@ -71,6 +87,7 @@ def cheapest_table(cases: pd.DataFrame | None, targets=(1e-2, 1e-4, 1e-6, 1e-8),
             mark = _time_mark(r, ranked.iloc[1] if len(ranked) > 1 else None)
             marks.add(mark)
             variant = ", ".join(describe_layout_params(r[k]) if k == "layout_params"
+                                else f"{k}={key_text(k, r[k])}" if k == "box"
                                 else f"{k}={fmt_value(r[k], 12)}" for k in varying)
             eta = fmt_value(r["eta"], 12) if "eta" in r else ""
             n = f"{int(r['n_particles'])}" if math.isfinite(r["n_particles"]) else "-"

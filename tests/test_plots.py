@@ -157,12 +157,14 @@ def test_every_registered_method_has_a_style():
 
 def test_validate_figure_normalises_and_is_idempotent():
     spec = validate_figure("rmse_dx", "scenes[0].figures[0]")
-    assert spec == {"kind": "rmse_dx", "y": "rmse", "title": None, "name": "rmse_dx"}
+    assert spec == {"kind": "rmse_dx", "y": "rmse", "title": None, "name": "rmse_dx",
+                    "panels": None}
     assert validate_figure(spec, "k") == spec
     inner = validate_figure({"kind": "rmse_dx", "y": "rmse_interior"}, "k")
     assert inner["name"] == "rmse_dx_rmse_interior"
     assert validate_figure({"kind": "time_n"}, "k")["y"] == "time_s"
-    assert set(FIGURES) == {"rmse_dx", "rmse_time", "time_n"}
+    assert set(FIGURES) == {"rmse_dx", "rmse_time", "time_n", "rmse_classes", "error_map",
+                            "cond_map"}
 
 
 @pytest.mark.parametrize("entry, key, match", [
@@ -174,6 +176,10 @@ def test_validate_figure_normalises_and_is_idempotent():
     ({"kind": "rmse_dx", "title": 3}, "scenes[1].figures[2].title", "string"),
     ({"kind": "rmse_dx", "name": "a/b"}, "scenes[1].figures[2].name", "names the file"),
     (42, "scenes[1].figures[2]", "expected a figure kind"),
+    ({"kind": "rmse_dx", "panels": "etaa"}, "scenes[1].figures[2].panels", "did you mean 'eta'"),
+    ({"kind": "rmse_dx", "panels": 3}, "scenes[1].figures[2].panels", "expected one of"),
+    ({"kind": "rmse_dx", "panels": "class"}, "scenes[1].figures[2].panels", "unknown panels"),
+    ({"kind": "time_n", "panels": "eta"}, "scenes[1].figures[2].panels", "applies only to"),
 ])
 def test_validate_figure_errors_name_the_key(entry, key, match):
     with pytest.raises(ConfigError, match=match) as err:
@@ -216,3 +222,112 @@ def test_legends_name_layout_parameters_from_the_layout_params_column(tmp_path):
     svg = plot_results(tmp_path, formats=("svg",))[0].read_text()
     assert "kgc, jitter=0.1:" in svg and "kgc, jitter=0.25:" in svg
     assert "layout_params" not in svg and "base=" not in svg  # base does not vary
+
+
+# ------------------------------------------------------------------ panels
+
+SIX = ("kgc", "cgck", "rk1", "rk2", "sph", "rk1_ig")
+
+
+def _many_series_run(root):
+    """'many': 6 methods x 6 eta = 36 series (as the 2D paper's test 1; over
+    AUTO_PANEL_SERIES); 'sixteen': 4 x 4, as the 1D paper's figure 2."""
+    rows = [r for i, m in enumerate(SIX) for eta in (1.0, 1.3, 1.5, 2.0, 2.5, 3.0)
+            for r in _rows("many", m, eta, (1 + i + eta) * DX ** 2)]
+    rows += [r for m in SIX[:4] for eta in (0.5, 1.0, 2.0, 3.0)
+             for r in _rows("sixteen", m, eta, eta * DX ** 2)]
+    pd.DataFrame(rows).to_parquet(root / "cases.parquet", index=False)
+    many = ["rmse_dx", "rmse_classes", {"kind": "rmse_dx", "panels": "none"},
+            {"kind": "rmse_time", "panels": "eta"}]
+    (root / "manifest.json").write_text(json.dumps({"study": "x", "scenes": [
+        {"name": "many", "figures": many, "expect": []},
+        {"name": "sixteen", "figures": ["rmse_dx"], "expect": []}]}))
+    return root
+
+
+@pytest.fixture(scope="module")
+def many(tmp_path_factory):
+    root = _many_series_run(tmp_path_factory.mktemp("many"))
+    return {p.stem: p.read_text() for p in plot_results(root, formats=("svg",))}
+
+
+def _n_axes(svg: str) -> int:
+    return svg.count('<g id="axes_')
+
+
+def _axes_height_pt(svg: str) -> float:
+    """The height of the first axes (its clip rectangle) of a figure with one axes."""
+    return float(svg.split("<clipPath", 1)[1].split('height="', 1)[1].split('"', 1)[0])
+
+
+def _height_pt(svg: str) -> float:
+    return float(svg.split('height="', 1)[1].split("pt", 1)[0])
+
+
+def test_a_scene_with_many_series_gets_a_panel_per_method(many):
+    for stem in ("many_rmse_dx", "many_rmse_classes"):
+        svg = many[stem]
+        assert _n_axes(svg) == 6 and "one panel per method" in svg, stem
+        assert "kgc, \u03b7=" not in svg  # the panel names the method; its legend the eta
+    assert many["many_rmse_dx"].count("\u03b7=2: p=2.00 [2.00, 2.00]") == 6  # each panel
+    by_eta = many["many_rmse_time_by_eta"]
+    assert "Pareto front of the scene (all panels)" in by_eta
+    assert _n_axes(by_eta) == 6 and "one panel per eta" in by_eta
+    assert "kgc" in by_eta and "\u03b7=2.5" in by_eta  # the series, the panel titles
+
+
+def test_the_1d_paper_default_stays_one_panel(many):
+    # 16 series (figure 2 of the 1D paper): one axes, the legend beside it, as before
+    svg = many["sixteen_rmse_dx"]
+    assert _n_axes(svg) == 1 and "one panel per" not in svg
+    assert "kgc, \u03b7=2: p=2.00" in many["sixteen_rmse_dx"]
+
+
+def test_one_panel_of_many_series_grows_the_figure_to_hold_its_legend(many):
+    one, six = many["many_rmse_dx_by_none"], many["many_rmse_dx"]
+    assert _n_axes(one) == 1
+    # 36 entries (about 0.17 in each): the legend is taller than the default 4.8 in
+    # (345.6 pt); the figure grows with it (bbox tight: the file's size is what was drawn)
+    assert _height_pt(one) > 1.3 * 345.6
+    # and the axes are not squashed: as tall as the default figure's (about 280 pt)
+    assert _axes_height_pt(one) > 0.9 * _axes_height_pt(many["sixteen_rmse_dx"]) > 200
+    assert _height_pt(many["sixteen_rmse_dx"]) < 345.6 + 10  # 16 entries fit: unchanged
+    assert "kgc, \u03b7=1: p=2.00 [2.00, 2.00]" in one and "rk1_ig, \u03b7=3" in one
+
+
+def test_default_panels_rules():
+    from sphconv.figures import AUTO_PANEL_SERIES, default_panels
+
+    dx = validate_figure("rmse_dx", "k")
+    assert default_panels(dx, AUTO_PANEL_SERIES, ["method", "eta"]) == "none"
+    assert default_panels(dx, AUTO_PANEL_SERIES + 1, ["method", "eta"]) == "method"
+    assert default_panels(dx, AUTO_PANEL_SERIES + 1, ["eta", "layout"]) == "layout"
+    assert default_panels(dx, AUTO_PANEL_SERIES + 1, ["eta"]) == "none"  # 1 series a panel
+    given = validate_figure({"kind": "rmse_dx", "panels": "layout"}, "k")
+    assert given["name"] == "rmse_dx_by_layout" and validate_figure(given, "k") == given
+    assert default_panels(given, 2, ["method"]) == "layout"
+    classes = validate_figure("rmse_classes", "k")
+    assert default_panels(classes, 2, ["method"]) == "method"
+    assert default_panels(classes, 40, ["eta"]) == "class"
+
+
+def test_log_axes_label_minor_ticks_only_in_a_narrow_view():
+    from matplotlib.figure import Figure
+    from matplotlib.ticker import NullFormatter
+
+    from sphconv.plot_parts import _tidy_log
+
+    ax = Figure().add_subplot()
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlim(1.5e-2, 0.2)   # one power of ten in view (0.1): minor labels at 2 and 5
+    ax.set_ylim(1e-16, 1.0)
+    _tidy_log(ax)
+    assert isinstance(ax.yaxis.get_minor_formatter(), NullFormatter)
+    fmt = ax.xaxis.get_minor_formatter()
+    assert [bool(fmt(v)) for v in (0.02, 0.03, 0.04, 0.05, 0.06, 0.2)] == [
+        True, False, False, True, False, True]
+    assert "10^{-2}" in fmt(0.02)
+    ax.set_xlim(1e-3, 0.2)     # three powers of ten: no minor labels
+    _tidy_log(ax)
+    assert isinstance(ax.xaxis.get_minor_formatter(), NullFormatter)
