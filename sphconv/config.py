@@ -39,6 +39,7 @@ else:  # pragma: no cover
 
 from .claims import validate_expectation
 from .errors import ConfigError
+from .figures import MAP_KINDS
 from . import scene_dims as setting_dim
 from . import scene_settings as setting
 from .fields import FieldSpec
@@ -161,9 +162,8 @@ def _check_defaults(defaults: dict) -> None:
     still an error.  (eta, dx and singular depend on the scene: checked where used.)"""
     params = {p.name: p for lay in (*LAYOUTS_ND.values(), *LAYOUTS.values())
               for p in lay.params}
-    dim = defaults.get("dim") if isinstance(defaults.get("dim"), int) else None
-    checks = {"timing": lambda v, key: _timing(key, v),
-              "functions": lambda v, key: setting.functions(v, key, dim=dim),
+    checks = {"timing": lambda v, key: _timing(key, v),  # functions: dim checked per scene
+              "functions": lambda v, key: setting.functions(v, key, dim=None),
               "figures": setting.figures, "kernel": setting.kernels, "methods": setting.methods,
               "dim": setting_dim.dim, "seeds": setting.seeds, "domain": _default_domain,
               "volumes": lambda v, key: choice(v, key, ("uniform", "voronoi", "shepard"),
@@ -202,6 +202,24 @@ def _figures_and_claims(key, k, raw, merged):
     return figs, exps
 
 
+def _check_maps(k, figures, dx, eta, functions) -> None:
+    """A map entry's ``dx``, ``eta`` and ``function`` must be the scene's (a relative
+    1e-9 for numbers; a function by its label or its registry name)."""
+    etas = sorted({e for v in eta.values() for e in v})
+    names = {f.label for f in functions} | {f.name for f in functions}
+    for j, spec in enumerate(figures):
+        if spec.get("kind") not in MAP_KINDS:
+            continue
+        for key, allowed in (("dx", dx), ("eta", etas)):
+            v = spec.get(key)
+            if v is not None and not any(abs(v - a) <= 1e-9 * abs(a) for a in allowed):
+                fail(f"{k('figures')}[{j}].{key}", f"{v!r} is not a {key} of the scene; its "
+                     f"{key}: {', '.join(f'{a:g}' for a in allowed)}")
+        if spec.get("function") is not None and spec["function"] not in names:
+            fail(f"{k('figures')}[{j}].function", f"{spec['function']!r} is not a function "
+                 f"of the scene; its functions: {', '.join(sorted(names))}")
+
+
 def _scene(i, raw, defaults):
     """Why this is long: one scene's settings, read in the order their checks depend on
     each other (dim first: the domain, layout, volumes, methods and functions allowed
@@ -227,11 +245,13 @@ def _scene(i, raw, defaults):
     dx = dx_levels(k("dx"), merged["dx"], domain, layout, layout_params)
     check_support(k("eta"), merged["eta"], eta, dx,
                   [KERNELS[kn].kappa if kappa is None else kappa for kn in kernels])
+    functions = setting.functions(merged["functions"], k("functions"), dim=dim)
+    _check_maps(k, figs, dx, eta, functions)
     return Scene(
         name=name,
         title=string(merged.get("title", name), k("title")),
         description=string(merged.get("description", ""), k("description")),
-        functions=setting.functions(merged["functions"], k("functions"), dim=dim),
+        functions=functions,
         methods=methods,
         eta=eta,
         dx=dx,
@@ -377,7 +397,10 @@ def reduced(study: Study, max_levels: int | None = None, budget_s: float | None 
         dx = tuple(sorted(s.dx, reverse=True)[:max_levels]) if max_levels else s.dx
         timing = s.timing if budget_s is None else replace(
             s.timing, budget_s=budget_s, **({"min_sample_s": 0.0} if budget_s == 0 else {}))
-        scenes.append(replace(s, dx=dx, timing=timing))
+        figures = tuple({**f, "dx": None} if f.get("kind") in MAP_KINDS and f.get("dx")
+                        is not None and not any(abs(f["dx"] - d) <= 1e-9 * d for d in dx)
+                        else f for f in s.figures)  # a map at a dropped dx: the default
+        scenes.append(replace(s, dx=dx, timing=timing, figures=figures))
     note = f"# reduced run: max_levels={max_levels}, budget_s={budget_s}\n"
     return replace(study, scenes=tuple(scenes), text=note + study.text)
 

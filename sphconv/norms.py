@@ -10,7 +10,7 @@ positions, and returns the error and class columns of the cases table
 ``rmse_edge_corner``, ``max_error``, ``l1`` and the counts and the place of the largest
 error.  The error of a particle is ``|e_i|``, the Euclidean norm of its vector error
 (NOTES-nd.md, "Errors"); in 1D the absolute value, so every 1D number is what sphconv
-computed before 2D and 3D existed, bit for bit (tests/test_norms.py).
+computed before 2D and 3D existed, bit for bit (tests/test_study_nd.py).
 
 ``roundoff_floor(prepared, f, h, cond)`` estimates the round-off level of the error.
 """
@@ -63,14 +63,18 @@ def particle_errors(err) -> np.ndarray:
     return e
 
 
-def error_norms(err, classes, x) -> dict:
+def error_norms(err, classes, x, finite=None) -> dict:
     """The error and class columns of one case (module docstring).  ``err``: (N,) or (N,
     d) float64 (NaN and inf allowed); ``classes``: int array (N,) of 0, 1, 2; ``x``: the
-    positions, (N,) or (N, d).  The place of the largest error is that of the largest
-    finite one (its class "" and position NaN when none is finite)."""
+    positions, (N,) or (N, d); ``finite``: bool (N,), the particles whose gradient is
+    finite (default: whose error is), over which ``rmse_finite`` is taken, as sphconv
+    always did (a finite gradient whose error overflows keeps rmse_finite infinite).
+    The place of the largest error is that of the largest finite error among them (its
+    class "" and position NaN when there is none)."""
     e = particle_errors(err)
     with np.errstate(all="ignore"):
-        finite = np.isfinite(e)
+        if finite is None:
+            finite = np.isfinite(e)
         a = np.abs(e)
         out = dict(rmse=rms(e), rmse_finite=rms(e[finite]),
                    rmse_interior=rms(e[classes == 0]), rmse_face=rms(e[classes == 1]),
@@ -82,8 +86,9 @@ def error_norms(err, classes, x) -> dict:
                n_edge_corner=int(np.count_nonzero(classes >= 2)))
     where = [math.nan] * 3
     cls = ""
-    if finite.any():
-        i = int(np.argmax(np.where(finite, a, -1.0)))
+    usable = finite & np.isfinite(a)
+    if usable.any():
+        i = int(np.argmax(np.where(usable, a, -1.0)))
         pos = np.atleast_1d(x[i])
         where[:pos.size] = [float(v) for v in pos]
         cls = CLASSES[min(int(classes[i]), 2)]
@@ -97,7 +102,9 @@ def _gradient_integral(kernel_name: str, dim: int) -> float:
     """``S_(d-1) int_0^kappa |w'(q)| q^(d-1) dq`` of the kernel's d-dimensional shape,
     by composite Simpson on 4096 intervals (an estimate's constant: 1e-6 is plenty).
     Python floats, products and ``math.fsum`` (correctly rounded): the same bits on
-    every machine, as the row's ``roundoff_floor`` is compared bit for bit."""
+    every machine for the polynomial kernels (the row's ``roundoff_floor`` is compared
+    bit for bit); the Gaussian's ``w'`` calls the C library's ``exp``, as its gradients
+    do (sphconv.machine records the library)."""
     from .kernels import get_kernel
 
     k = get_kernel(kernel_name).for_dim(dim)
@@ -129,7 +136,8 @@ def roundoff_floor(prepared, f, h, cond) -> float:
         floor = (_EPS * fmax * 2.0 * prepared.norm
                  * float(prepared.kernel.w(0.0)) / h * max(1.0, amp))
     else:
-        weight = (prepared.norm * prepared.qscale ** (1 - dim)
+        s = prepared.qscale  # s^(1-d) as a division, not libm's pow: the same bits anywhere
+        weight = (prepared.norm / (s if dim == 2 else s * s)
                   * _gradient_integral(prepared.kernel.name, dim))
         floor = _EPS * fmax * weight / h * max(1.0, amp)
     return floor if math.isfinite(floor) else math.nan

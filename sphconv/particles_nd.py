@@ -93,6 +93,8 @@ __all__ = ["LAYOUTS_ND", "LayoutND", "DIMS", "get_layout_nd", "layout_for", "che
 
 #: The dimensions sphconv builds particles in.
 DIMS = (1, 2, 3)
+#: A face within this fraction of the support radius only touches the ball (classify).
+TOUCH = 1e-9
 #: Relative tolerance of a hex row landing on the top face (as n_intervals' 1e-9).
 _ROW_TOL = 1e-9
 
@@ -133,10 +135,20 @@ class LayoutND(Layout):
     def classify(self, x, lo, hi, radius) -> np.ndarray:
         """int8 (N,): 0 interior, 1 face, 2 edge_corner for x (N, d) in the box ``lo``,
         ``hi`` (one end per axis) with support ``radius``: the box rule of
-        :meth:`sphconv.particles.Layout.classify`, or the layout's ``classifier``."""
+        :meth:`sphconv.particles.Layout.classify`, or the layout's ``classifier``, with
+        a face crossed when the distance to it is below ``radius (1 - TOUCH)``.
+
+        Why the tolerance: a ball that only touches a face does not cross it (NOTES-nd),
+        but on a lattice whose ``kappa eta`` is a whole number of dx the touching
+        particle's distance to the high face, ``b - (a + i dx)``, rounds below the radius
+        while its twin at the low face does not, which counted one layer more of face
+        particles at the high face than at the low one.  :data:`TOUCH` (1e-9, the
+        rounding allowance of ``n_intervals``) takes both as touching.  1D keeps the rule
+        of every committed 1D result (no tolerance)."""
+        r = radius * (1.0 - TOUCH)
         if self.classifier is None:
-            return super().classify(x, lo, hi, radius)
-        return self.classifier(x, lo, hi, radius)
+            return super().classify(x, lo, hi, r)
+        return self.classifier(x, lo, hi, r)
 
     def check_dim(self, dim: int) -> None:
         """ValueError when this layout does not support ``dim`` (naming the dims it does

@@ -17,8 +17,13 @@ from .fileio import atomic_write_text, read_text
 BLOCKS = {
     "paper-report": "results/paper/report.md",
     "paper-cheapest": "results/paper/cheapest.md",
+    "paper2d-report": "results/paper2d/report.md",
+    "paper2d-cheapest": "results/paper2d/cheapest.md",
+    "paper3d-report": "results/paper3d/report.md",
+    "paper3d-cheapest": "results/paper3d/cheapest.md",
     "stability": "results/stress/stability.md",
     "offset-digits": "results/stress/offset_digits.md",
+    "stability-nd": "results/stress_nd/stability.md",
     "bench-targets": "results/bench/targets.md",
 }
 #: Blocks generated from the code itself rather than from a results file.

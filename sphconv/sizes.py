@@ -155,6 +155,7 @@ def memory_estimate(n_particles: int, dim: int, basis: int = 1, threads: int = 1
     basis)`` bytes."""
     total = int(n_particles) * bytes_per_particle(dim)
     if dim > 1:
-        slots = math.ceil((3.0 * float(support)) ** dim)
+        side = 3.0 * float(support)
+        slots = math.ceil(side * side if dim == 2 else side * side * side)  # no libm pow
         total += int(threads) * slots * 8 * (2 * dim + 2 + int(basis))
     return total

@@ -201,7 +201,7 @@ def evaluate_case(case: Case, prepared, f, exact, timing: Timing, x=None, classe
         cond = res.cond[~np.isnan(res.cond)]
         cond_max = float(np.max(cond)) if cond.size else math.nan
         floor = roundoff_floor(prepared, f, case.h, cond)
-        norms = error_norms(err, classes, x)
+        norms = error_norms(err, classes, x, finite)
         status = _status(res.flag, finite, fixed["n"], norms["rmse_finite"], floor)
     row = result_row(
         n_particles=int(x.shape[0]), h=case.h, **norms,

@@ -334,10 +334,16 @@ def error_classes(x, lo, hi, radius):
     str."""
     x = _as_points(x)
     d = x.shape[1]
-    lo = np.broadcast_to(np.asarray(lo, dtype=np.float64), (d,))
-    hi = np.broadcast_to(np.asarray(hi, dtype=np.float64), (d,))
-    crossed = np.sum((x - lo) < radius, axis=1) + np.sum((hi - x) < radius, axis=1)
-    return np.array([CLASSES[min(int(c), 2)] for c in crossed])
+    lo = [float(v) for v in np.broadcast_to(np.asarray(lo, dtype=np.float64), (d,))]
+    hi = [float(v) for v in np.broadcast_to(np.asarray(hi, dtype=np.float64), (d,))]
+    # 2D/3D: a distance within 1e-9 of the radius only touches (sphconv.particles_nd.TOUCH)
+    r = radius if d == 1 else radius - radius * 1e-9
+    out = []
+    for p in x:
+        crossed = sum(1 for k in range(d) for dist in (p[k] - lo[k], hi[k] - p[k])
+                      if dist < r)
+        out.append(CLASSES[min(crossed, 2)])
+    return np.array(out)
 
 
 def _as_points(x):

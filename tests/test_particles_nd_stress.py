@@ -99,7 +99,8 @@ def test_ball_classify_against_the_distance_to_the_sphere():
         cls = ND["ball"].classify(x, a, b, radius)
         assert cls.dtype == np.int8 and cls.shape == (x.shape[0],)
         gap = 1.0 - np.hypot(x[:, 0] - 1.5, x[:, 1])
-        assert np.array_equal(cls, (gap < radius).astype(np.int8)), radius
+        # a gap within 1e-9 of the radius only touches (sphconv.particles_nd.TOUCH)
+        assert np.array_equal(cls, (gap < radius - 1e-9 * radius).astype(np.int8)), radius
         assert set(np.unique(cls)) == {0, 1}  # both classes, never edge_corner
     # The box rule would call the particles near (1.5, +-1) face and more: the ball's
     # own rule is not the box's.
@@ -241,6 +242,7 @@ def test_gradients_on_stress_layouts_are_finite_or_flagged(method):
     linear field's gradient to round-off at every unflagged particle (both methods
     reproduce degree 1; 1e-11 is 1e5 eps, far above the round-off at the condition
     numbers met here, at most ~1e3, far below any real error)."""
+    checked = 0
     for layout, params, dx in _RUNS:
         x, vol = sphconv.make_particles(layout, 0.0, 2.0, dx, dim=2, **params)
         f = 0.3 + 1.5 * x[:, 0] - 0.7 * x[:, 1]
@@ -252,5 +254,7 @@ def test_gradients_on_stress_layouts_are_finite_or_flagged(method):
             assert np.all(np.isnan(res.grad[flagged])), what
             err = np.abs(res.grad[~flagged] - [1.5, -0.7])
             assert err.size == 0 or err.max() < 1e-11, (what, err.max())
+            checked += err.size
             if eta == 2.0 and layout != "stretched":
                 assert not flagged.any(), what
+    assert checked > 1000  # the reproduction was checked on many unflagged particles

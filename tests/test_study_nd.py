@@ -94,10 +94,13 @@ def test_defaults_check_an_nd_domain_and_volumes():
 # ----------------------------------------------------------------- the norms
 
 
-def _old_1d_norms(err, interior):
-    """The 1D norms exactly as sphconv.study computed them before 2D and 3D."""
+def _old_1d_norms(grad, exact, interior):
+    """The 1D norms exactly as sphconv.study computed them before 2D and 3D (git show
+    ddfa345:sphconv/study.py, evaluate_case)."""
     from sphconv.norms import rms as _rms
-    return dict(rmse=_rms(err), rmse_finite=_rms(err[np.isfinite(err)]),
+    err = grad - exact
+    finite = np.isfinite(grad)
+    return dict(rmse=_rms(err), rmse_finite=_rms(err[finite]),
                 rmse_interior=_rms(err[interior]), max_error=float(np.max(np.abs(err))),
                 l1=float(np.mean(np.abs(err))))
 
@@ -105,13 +108,19 @@ def _old_1d_norms(err, interior):
 def test_1d_norms_are_the_old_ones_bit_for_bit():
     rng = np.random.default_rng(3)
     x = np.linspace(0.0, 2.0, 41)
-    for err in (rng.normal(size=41) * 1e-7, np.r_[np.nan, rng.normal(size=40)],
-                np.full(41, 1e200)):
+    exact = rng.normal(size=41)
+    big = np.r_[1e308, np.ones(40)]  # a finite gradient whose error overflows
+    for grad in (exact + rng.normal(size=41) * 1e-7, np.r_[np.nan, exact[1:]],
+                 np.full(41, 1e200), big):
+        ex = np.r_[-1e308, np.ones(40)] if grad is big else exact
         interior = (x - 0.0 >= 0.3) & (2.0 - x >= 0.3)
         classes = np.where(interior, 0, 1).astype(np.int8)
-        new = error_norms(err, classes, x)
-        for k, v in _old_1d_norms(err, interior).items():
+        with np.errstate(over="ignore", invalid="ignore"):
+            new = error_norms(grad - ex, classes, x, np.isfinite(grad))
+            old = _old_1d_norms(grad, ex, interior)
+        for k, v in old.items():
             assert (math.isnan(v) and math.isnan(new[k])) or v == new[k], k
+    assert math.isinf(new["rmse_finite"])  # the overflowing case: as before, not 0
 
 
 def test_nd_norms_by_class_and_the_place_of_the_largest_error():
@@ -144,19 +153,31 @@ def test_particle_errors_do_not_overflow_a_finite_row():
     assert rms(np.array([5e200, 5e200])) == pytest.approx(5e200, rel=1e-15)
 
 
-@pytest.mark.parametrize("dim", [2, 3])
-def test_the_roundoff_constant_is_the_lattice_sum_of_grad_w(dim):
-    """sum_j V_j |grad W_ij| at an interior lattice particle with h = 4 dx is the
-    integral of |grad W| to O((dx/h)^2) ~ 1e-2 at most; the constant is that integral
-    times h (h = 1 here)."""
-    from sphconv.kernels import get_kernel
+@pytest.mark.parametrize("dim, exact", [(2, 3 * math.pi / 2), (3, 14 * math.pi / 5)])
+def test_the_gradient_integral_is_the_closed_form(dim, exact):
+    """S_(d-1) int_0^2 |w'(q)| q^(d-1) dq of the cubic spline: 2 pi (7/16 + 5/16) in 2D,
+    4 pi (3/10 + 2/5) in 3D.  Simpson is exact to degree 3 and the knot q = 1 is a panel
+    end, so only the q^4 pieces leave an error, ~1e-14 at 4096 intervals: 1e-12."""
+    assert _gradient_integral("cubic_spline", dim) == pytest.approx(exact, rel=1e-12)
 
-    k = get_kernel("cubic_spline").for_dim(dim)
-    dx = 0.25
-    g = np.arange(-8, 9) * dx
-    pts = np.stack(np.meshgrid(*([g] * dim), indexing="ij"), axis=-1).reshape(-1, dim)
-    total = sum(math.hypot(*k.gradient_nd(p, 1.0)) for p in pts) * dx ** dim
-    assert _gradient_integral("cubic_spline", dim) * k.sigma == pytest.approx(total, rel=2e-2)
+
+@pytest.mark.parametrize("dim, kappa", [(2, None), (2, 3.0), (3, 1.5)])
+def test_the_roundoff_floor_is_eps_max_f_times_the_lattice_sum_of_grad_w(dim, kappa):
+    """roundoff_floor with no condition number is eps max|f| sum_j V_j |grad W_ij| (h
+    of 4 dx, kappa overrides included: the s^(1-d) factor); the lattice sum at the
+    centre approximates the integral to O((dx/h)^2): 2e-2 (measured below 5e-4)."""
+    import sphconv
+    from sphconv.norms import roundoff_floor
+
+    dx, h = 0.25, 1.0
+    x, vol = sphconv.make_particles("nodes", -4.0, 4.0, dx, dim=dim)
+    prep = sphconv.prepare(x, vol, h, kappa=kappa)
+    f = np.full(x.shape[0], 3.0)
+    floor = roundoff_floor(prep, f, h, np.array([]))
+    k = prep.kernel
+    total = sum(math.hypot(*k.gradient_nd(p, h, kappa)) for p in x) * dx ** dim
+    eps = np.finfo(np.float64).eps
+    assert floor == pytest.approx(eps * 3.0 * total / h, rel=2e-2)
 
 
 def test_memory_estimate():
@@ -251,3 +272,40 @@ def test_a_schema_3_table_upgrades_with_its_values_kept(run_2d):
     assert (up["dim"] == 1).all() and (up["n_face"] == -1).all() and up["rmse_face"].isna().all()
     kept = [c for c in df.columns if c not in new]
     pd.testing.assert_frame_equal(up[kept], df[kept])
+
+
+@pytest.mark.parametrize("entry, key", [
+    ('{ kind = "error_map", dx = 0.3 }', "figures[0].dx"),
+    ('{ kind = "cond_map", eta = 7.0 }', "figures[0].eta"),
+    ('{ kind = "error_map", function = "zz" }', "figures[0].function"),
+])
+def test_a_map_of_what_the_scene_does_not_compute_is_refused_on_load(entry, key):
+    with pytest.raises(ConfigError) as e:
+        _study(SCENE_2D + f"figures = [{entry}]\n")
+    assert f"scenes[0].{key}" in str(e.value) and "is not a" in str(e.value)
+
+
+def test_a_reduced_run_of_a_map_at_a_dropped_dx_draws_the_default(tmp_path):
+    cfg = tmp_path / "m.toml"
+    cfg.write_text(HEAD + "[[scenes]]\n" + SCENE_2D.replace("dx = [0.5]", "dx = [0.5, 0.25]")
+                   + 'figures = [{ kind = "error_map", dx = 0.25 }]\ntiming = { budget_s = 0.0 }\n')
+    out = tmp_path / "out"
+    res = CliRunner().invoke(main, ["run", str(cfg), "--out", str(out), "-q", "--max-levels", "1"],
+                             catch_exceptions=False)
+    assert res.exit_code == 0, res.output
+    assert len(list((out / "particles").glob("*.parquet"))) == 1  # the map's case, dx = 0.5
+    res = CliRunner().invoke(main, ["plot", str(out), "--format", "png"], catch_exceptions=False)
+    assert res.exit_code == 0, res.output
+
+
+def test_lattice_classes_are_symmetric_when_the_support_is_a_whole_number_of_dx():
+    """kappa eta = 6 on nodes of [0, 2]^2 at dx = 0.1: the particles 6 dx from a face only
+    touch it, at the low face and at the high one alike: 9 x 9 interior particles."""
+    import sphconv
+    from sphconv.particles_nd import layout_for
+
+    x, _ = sphconv.make_particles("nodes", 0.0, 2.0, 0.1, dim=2)
+    cls = layout_for("nodes", 2).classify(x, (0.0, 0.0), (2.0, 2.0), 2.0 * 3.0 * 0.1)
+    assert int((cls == 0).sum()) == 81
+    ref = error_classes(x, (0.0, 0.0), (2.0, 2.0), 2.0 * 3.0 * 0.1)
+    assert (np.asarray(["interior", "face", "edge_corner"])[cls] == ref).all()
