@@ -11,7 +11,7 @@ NOJIT_TESTS ?= tests/test_reference.py tests/test_kernels.py tests/test_neighbou
                tests/test_cells.py tests/test_kernels_nd.py \
                tests/test_linalg.py tests/test_basis.py tests/test_methods.py
 
-.PHONY: install test test-fast test-nojit paper stress bench clean
+.PHONY: install test test-fast test-nojit paper paper-nd stress bench clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -38,9 +38,22 @@ paper: $(STAMP)
 	$(BIN)/sphconv check results/paper --report results/paper/report.md
 	$(BIN)/python -m sphconv.readme
 
+# The paper's tests in 2D and 3D (configs/paper2d.toml, paper3d.toml): the second
+# README command, about half an hour on two cores (the 1D `make paper` takes a minute).
+paper-nd: $(STAMP)
+	$(BIN)/sphconv run configs/paper2d.toml
+	$(BIN)/sphconv run configs/paper3d.toml
+	$(BIN)/sphconv plot results/paper2d --format png --format pdf
+	$(BIN)/sphconv plot results/paper3d --format png --format pdf
+	$(BIN)/sphconv check results/paper2d --report results/paper2d/report.md
+	$(BIN)/sphconv check results/paper3d --report results/paper3d/report.md
+	$(BIN)/python -m sphconv.readme
+
 stress: $(STAMP)
 	$(BIN)/sphconv run configs/stress.toml
 	$(BIN)/sphconv matrix results/stress
+	$(BIN)/sphconv run configs/stress_nd.toml
+	$(BIN)/sphconv matrix results/stress_nd
 	$(BIN)/python -m sphconv.readme
 
 bench: $(STAMP)

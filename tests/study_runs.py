@@ -19,8 +19,10 @@ from click.testing import CliRunner
 from sphconv.cli import main
 
 #: study -> dx levels kept: paper's 6 of 11 give the figures' slopes in seconds;
-#: stress's 3 cover every scene's breakdown at the coarse end.
-REDUCED = {"paper": 6, "stress": 3}
+#: stress's 3 cover every scene's breakdown at the coarse end; paper2d's 4 of 8 (N up to
+#: 6,561) and paper3d's 2 of 5 (N up to 1,331) give the claims that hold there in
+#: seconds; stress_nd's coarsest its breakdowns.
+REDUCED = {"paper": 6, "stress": 3, "paper2d": 4, "paper3d": 2, "stress_nd": 1}
 _RUNS: dict[str, Path] = {}
 
 

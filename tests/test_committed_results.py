@@ -1,4 +1,5 @@
-"""A fresh run reproduces the committed results/paper and results/stress bit for bit, and
+"""A fresh run reproduces the committed results/paper, results/stress and the 2D/3D
+results/paper2d, paper3d and stress_nd bit for bit, and
 the committed tables stay readable by `plot`, `check` and `matrix`, and a schema-1 table
 (tests/data/results_v1) is upgraded by the reader.
 
@@ -42,7 +43,11 @@ def _keyed(df: pd.DataFrame) -> pd.DataFrame:
     return out
 
 
-@pytest.fixture(scope="module", params=["paper", "stress"])
+#: The committed studies (the nD ones of issue 14 included).
+STUDIES = ["paper", "stress", "paper2d", "paper3d", "stress_nd"]
+
+
+@pytest.fixture(scope="module", params=STUDIES)
 def matched(request, tmp_path_factory):
     """(study, fresh rows joined with their committed rows: column c and c + '_committed')."""
     fresh = _keyed(read_cases(reduced_run(request.param, tmp_path_factory)))
@@ -104,9 +109,9 @@ def test_the_comparison_can_fail():
 
 @pytest.fixture(scope="module")
 def committed_copy(tmp_path_factory):
-    """Copies of results/paper and results/stress (the commands write beside the tables)."""
+    """Copies of the committed results (the commands write beside the tables)."""
     root = tmp_path_factory.mktemp("committed")
-    for name in ("paper", "stress"):
+    for name in STUDIES:
         shutil.copytree(COMMITTED / name, root / name)
     return root
 
@@ -140,13 +145,14 @@ def test_the_committed_tables_are_the_current_schema(committed_copy):
     from sphconv.schema import SCHEMA_VERSION
     from sphconv.store import read_manifest
 
-    for name in ("paper", "stress"):
+    for name in STUDIES:
         assert read_manifest(committed_copy / name).get("schema_version") == SCHEMA_VERSION
         assert "layout_params" in pd.read_parquet(committed_copy / name / "cases.parquet")
 
 
-def test_check_passes_every_claim_on_the_committed_paper(committed_copy):
-    res = CliRunner().invoke(main, ["check", str(committed_copy / "paper")],
+@pytest.mark.parametrize("name", ["paper", "paper2d", "paper3d"])
+def test_check_passes_every_claim_on_the_committed_paper(committed_copy, name):
+    res = CliRunner().invoke(main, ["check", str(committed_copy / name)],
                              catch_exceptions=False)
     assert res.exit_code == 0, res.output
     assert "0 fail" in res.output
@@ -167,3 +173,8 @@ def test_matrix_reads_the_committed_stress(committed_copy):
     assert res.exit_code == 0, res.output
     for scene in ("edge_support", "jittered", "pinched", "policy_lstsq"):
         assert f"| {scene} |" in res.output
+    res = CliRunner().invoke(main, ["matrix", str(committed_copy / "stress_nd")],
+                             catch_exceptions=False)
+    assert res.exit_code == 0, res.output
+    assert "| corners_2d | 2 |" in res.output and "| ball_3d | 3 |" in res.output
+    assert "nonfinite" not in res.output.split("\n\n")[0]  # no cell of the matrix
