@@ -1,7 +1,9 @@
 """The one place that sets Numba's options for every jitted function of sphconv.
 
 * ``cache=True``: compiled code is written to Numba's cache (``NUMBA_CACHE_DIR``, else
-  ``__pycache__`` beside the source) and loaded by later processes;
+  ``__pycache__`` beside the source, else Numba's user-wide cache; when none is writable,
+  a private directory under the temporary directory, else no cache, with one message on
+  stderr: ``_decorate``) and loaded by later processes;
 * ``error_model="numpy"``: a division by zero gives inf or NaN as in NumPy instead of
   raising (the routines detect and flag those particles themselves), and the division
   needs no zero check, so loops vectorise;
@@ -21,6 +23,11 @@ keeps a cold compile short (see the comment below).  ``OPTIONS`` and ``JIT_OPTIO
 also apply to the implementations of ``numba.extending.overload``.
 """
 from __future__ import annotations
+
+import os
+import stat
+import sys
+import tempfile
 
 from llvmlite import ir as llvm_ir
 from numba import config, njit, types
@@ -49,8 +56,84 @@ def jit(fn=None, *, parallel: bool = False, inline: bool = False, wrappers: bool
     if not wrappers:
         opts["no_cpython_wrapper"] = True
         opts["no_cfunc_wrapper"] = True
-    deco = njit(**opts)
+
+    def deco(f):
+        return _decorate(f, opts)
+
     return deco(fn) if fn is not None else deco
+
+
+# ------------------------------------------------- an unwritable cache directory
+#
+# With ``cache=True`` Numba picks a cache directory when a function is decorated (at the
+# import of sphconv): NUMBA_CACHE_DIR if set and writable, else ``__pycache__`` beside the
+# source, else the user-wide cache (~/.cache/numba or $XDG_CACHE_HOME/numba); when none
+# of them is writable (a read-only site-packages and home) it raises RuntimeError "cannot
+# cache function ...: no locator available".  ``_decorate`` catches exactly that error,
+# points ``numba.config.CACHE_DIR`` at a private directory under the temporary directory
+# and decorates again; if that is not usable either, it compiles without a cache.  One
+# message on stderr per process says which, and how to choose with NUMBA_CACHE_DIR.
+
+_NO_LOCATOR = "no locator available"
+#: What the fallback did, once per process: None (not needed yet), a directory, or "".
+_fallback_state: list = [None]
+
+
+def _decorate(f, opts):
+    """``njit(**opts)(f)``; when ``opts`` asks for a cache and Numba finds no writable
+    cache directory, the same with the fallback cache directory, else without a cache.
+    Any other error is raised unchanged."""
+    try:
+        return njit(**opts)(f)
+    except RuntimeError as exc:
+        if not opts.get("cache") or _NO_LOCATOR not in str(exc):
+            raise
+    if _fallback_state[0] is None:
+        _fallback_state[0] = _use_fallback_dir()
+    if _fallback_state[0]:
+        try:
+            return njit(**opts)(f)
+        except RuntimeError as exc:
+            if _NO_LOCATOR not in str(exc):
+                raise
+    return njit(**dict(opts, cache=False))(f)
+
+
+def _private_dir(path: str) -> bool:
+    """Make ``path`` (mode 0700) if missing; True when it is then a directory owned by
+    this user, writable by nobody else, where a file can be created.  A directory in a
+    shared /tmp that someone else made is refused: code loaded from it would run here."""
+    try:
+        os.makedirs(path, mode=0o700, exist_ok=True)
+        st = os.lstat(path)
+        if not stat.S_ISDIR(st.st_mode) or st.st_uid != os.getuid():
+            return False
+        if st.st_mode & (stat.S_IWGRP | stat.S_IWOTH):
+            return False
+        tempfile.TemporaryFile(dir=path).close()
+    except OSError:
+        return False
+    return True
+
+
+def _use_fallback_dir() -> str:
+    """Point ``numba.config.CACHE_DIR`` at ``<tempdir>/sphconv-numba-cache-<uid>`` when
+    that is a private writable directory and return it, else return "" (compile without
+    a cache); print one message to stderr saying which."""
+    given = os.environ.get("NUMBA_CACHE_DIR", "")
+    where = (f"NUMBA_CACHE_DIR={given} is not writable" if given else
+             "neither sphconv's __pycache__ nor Numba's user cache directory is writable")
+    path = os.path.join(tempfile.gettempdir(), f"sphconv-numba-cache-{os.getuid()}")
+    if _private_dir(path):
+        config.CACHE_DIR = path
+        what = f"compiled code is cached in {path} instead"
+    else:
+        path = ""
+        what = "compiled code is not cached: every process compiles again"
+    print(f"sphconv: {where}; {what}.  To choose the cache directory, set "
+          f"NUMBA_CACHE_DIR to a writable one (export NUMBA_CACHE_DIR=/path/to/dir).",
+          file=sys.stderr)
+    return path
 
 
 # ------------------------------------------------- calls through a machine address

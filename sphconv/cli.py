@@ -16,6 +16,7 @@ import click
 
 from .errors import UserError
 from .limits import MAX_BUDGET_S, MAX_RETRIES, MAX_WORKERS
+from .fileio import WriteError
 from .store import atomic_write
 
 EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 1, 2, 130
@@ -217,53 +218,122 @@ def _report(summary, root, quiet):
         sys.exit(EXIT_FAILED)
 
 
-@main.command("list")
-def list_cmd():
-    """List the registered methods, kernels, test functions and layouts.
+def _json_value(v):
+    """``v`` as plain JSON data: dicts, lists and tuples element by element, NumPy scalars
+    as Python ones, a non-finite number (NaN, inf, -inf) as None (JSON null; strict JSON
+    has no such number), anything else not JSON-native as its str."""
+    if isinstance(v, dict):
+        return {str(k): _json_value(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_json_value(x) for x in v]
+    if hasattr(v, "item") and not isinstance(v, (str, bytes)):  # a NumPy scalar
+        v = v.item()
+    if v is None or isinstance(v, (bool, int, str)):
+        return v
+    if isinstance(v, float):
+        return v if math.isfinite(v) else None
+    return str(v)
 
-    \b
-    Example:
-      sphconv list
-    """
+
+def _echo_json(doc):
+    """Print ``doc`` on stdout as one JSON document (:func:`_json_value`; strict JSON)."""
+    import json
+
+    click.echo(json.dumps(_json_value(doc), indent=2, allow_nan=False))
+
+
+_JSON_HELP = "Print one JSON document on stdout instead of the text (shape: see above)."
+
+
+def _registry() -> dict:
+    """What ``sphconv list`` shows, as data (the shape in its help)."""
     from .fields import FIELDS
     from .kernels import KERNELS
     from .methods import METHODS
     from .particles import LAYOUTS
     from .particles_nd import LAYOUTS_ND
 
-    click.echo("methods (name, paper equation, exact polynomial degree, fewest neighbours, form, "
-               "dimensions and engine):")
-    for m in METHODS.values():
-        deg = "none" if m.degree < 0 else str(m.degree)
-        dims = ",".join(str(d) for d in m.dims)
-        click.echo(f"  {m.name:<10} {m.equation:<34} degree {deg:<4} min nbrs {m.min_neighbours:<2} "
-                   f"{m.form:<6} d={dims} {m.engine:<5} {m.description}")
-    click.echo("\nkernels (name, natural kappa, 1D normalisation):")
-    for k in KERNELS.values():
-        click.echo(f"  {k.name:<15} kappa {k.kappa:<4g} sigma {k.sigma:<10.6g} {k.note}")
-    click.echo("\nfunctions (name, dimensions, formula, parameters with defaults):")
-    for f in FIELDS.values():
-        dims = ",".join(str(d) for d in f.dims)
-        click.echo(f"  {f.name:<6} d={dims:<5} {f.formula:<36} {f.params}")
-    click.echo("\nlayouts (name, dimensions, parameters with defaults):")
+    methods = [{"name": m.name, "equation": m.equation,
+                "degree": None if m.degree < 0 else int(m.degree),
+                "min_neighbours": int(m.min_neighbours), "form": m.form, "dims": list(m.dims),
+                "engine": m.engine, "description": m.description} for m in METHODS.values()]
+    kernels = [{"name": k.name, "kappa": k.kappa, "sigma": k.sigma, "note": k.note}
+               for k in KERNELS.values()]
+    functions = [{"name": f.name, "dims": list(f.dims), "formula": f.formula,
+                  "params": dict(f.params)} for f in FIELDS.values()]
+    layouts = []
     for name in dict.fromkeys([*LAYOUTS, *LAYOUTS_ND]):
         dims = ([1] if name in LAYOUTS else []) + list(LAYOUTS_ND[name].dims if name in
                                                        LAYOUTS_ND else ())
         params = {p.name: p.default for lay in (LAYOUTS.get(name), LAYOUTS_ND.get(name))
                   if lay is not None for p in lay.params}
-        click.echo(f"  {name:<9} d={','.join(map(str, dims)):<5} {params}")
+        layouts.append({"name": name, "dims": dims, "params": params})
+    return {"methods": methods, "kernels": kernels, "functions": functions, "layouts": layouts}
+
+
+@main.command("list")
+@click.option("--json", "as_json", is_flag=True, help=_JSON_HELP)
+def list_cmd(as_json):
+    """List the registered methods, kernels, test functions and layouts.
+
+    \b
+    --json prints {"methods": [...], "kernels": [...], "functions": [...],
+    "layouts": [...]}, one object per entry:
+      methods:   name, equation, degree (exactly reproduced polynomial degree;
+                 null: none), min_neighbours, form, dims, engine, description
+      kernels:   name, kappa (natural support radius / h), sigma (1D
+                 normalisation), note
+      functions: name, dims, formula, params (parameter -> default)
+      layouts:   name, dims, params (parameter -> default)
+
+    \b
+    Example:
+      sphconv list
+      sphconv list --json
+    """
+    reg = _registry()
+    if as_json:
+        _echo_json(reg)
+        return
+    click.echo("methods (name, paper equation, exact polynomial degree, fewest neighbours, form, "
+               "dimensions and engine):")
+    for m in reg["methods"]:
+        deg = "none" if m["degree"] is None else str(m["degree"])
+        dims = ",".join(str(d) for d in m["dims"])
+        click.echo(f"  {m['name']:<10} {m['equation']:<34} degree {deg:<4} min nbrs "
+                   f"{m['min_neighbours']:<2} {m['form']:<6} d={dims} {m['engine']:<5} "
+                   f"{m['description']}")
+    click.echo("\nkernels (name, natural kappa, 1D normalisation):")
+    for k in reg["kernels"]:
+        click.echo(f"  {k['name']:<15} kappa {k['kappa']:<4g} sigma {k['sigma']:<10.6g} "
+                   f"{k['note']}")
+    click.echo("\nfunctions (name, dimensions, formula, parameters with defaults):")
+    for f in reg["functions"]:
+        dims = ",".join(str(d) for d in f["dims"])
+        click.echo(f"  {f['name']:<6} d={dims:<5} {f['formula']:<36} {f['params']}")
+    click.echo("\nlayouts (name, dimensions, parameters with defaults):")
+    for lay in reg["layouts"]:
+        click.echo(f"  {lay['name']:<9} d={','.join(map(str, lay['dims'])):<5} {lay['params']}")
 
 
 @main.command()
-def info():
+@click.option("--json", "as_json", is_flag=True, help=_JSON_HELP)
+def info(as_json):
     """Print versions, CPU and thread count (what every manifest records).
+
+    --json prints the same fields as one JSON object (the machine_info dict of
+    sphconv.machine: name -> value; a value that is unknown here is null).
 
     \b
     Example:
       sphconv info
+      sphconv info --json
     """
     from .machine import machine_info
 
+    if as_json:
+        _echo_json(machine_info())
+        return
     for k, v in machine_info().items():
         click.echo(f"{k:>16}: {v}")
 
@@ -299,12 +369,27 @@ def plot(results_dir, formats):
 @click.option("--report", type=click.Path(dir_okay=False), default=None,
               callback=_nonempty_path,
               help="Also write the reproduction report (Markdown) to this file.")
-def check(results_dir, exclude, report):
+@click.option("--json", "as_json", is_flag=True, help=_JSON_HELP)
+def check(results_dir, exclude, report, as_json):
     """Check the claims (expectations) of the study against its tables; exit 1 if one fails.
+
+    The claim table (one row per claim: scene, id, claim, kind, expected, measured,
+    verdict, status, note; after --exclude) is also written as claims.csv in
+    RESULTS_DIR; where the folder cannot be written a warning says so and the check
+    still exits by its verdicts (--report, asked for, is an error then: exit 3, or 2
+    for a path that is wrong as given).
+
+    \b
+    --json prints {"claims": [...], "summary": {...}} instead of the text:
+      claims:  one object per row of claims.csv (the nine columns above)
+      summary: n_claims, n_pass, n_fail, and status: {"reproduced": n,
+               "partial": n, "not_reproduced": n} (the statuses as recorded)
+    The exit code is the same with or without --json.
 
     \b
     Example:
       sphconv check results/paper --report results/paper/report.md
+      sphconv check results/paper --json
     """
     from .claims import check as run_check, format_check, markdown_report
 
@@ -316,12 +401,45 @@ def check(results_dir, exclude, report):
                         f"ids: {', '.join(df['id']) if len(df) else '(none)'}")
     if exclude:
         df = df[~df["id"].isin(exclude)].reset_index(drop=True)
-    click.echo(format_check(df))
+    if as_json:
+        _echo_json(_check_document(df))
+    else:
+        click.echo(format_check(df))
+    try:  # a by-product: a read-only results folder is still checked
+        atomic_write(root / "claims.csv", lambda p: _claims_frame(df).to_csv(p, index=False))
+    except WriteError as e:
+        click.echo(f"warning: {e}; the check above is complete, only claims.csv is not "
+                   "written", err=True)
     if report:
         text = markdown_report(df)
         atomic_write(Path(report), lambda p: p.write_text(text))
-    if (df["verdict"] == "fail").any():
+    if len(df) and (df["verdict"] == "fail").any():
         sys.exit(EXIT_FAILED)
+
+
+#: The columns of claims.csv and of the rows of ``check --json``, in order.
+CLAIM_COLUMNS = ("scene", "id", "claim", "kind", "expected", "measured", "verdict", "status",
+                 "note")
+
+
+def _claims_frame(df):
+    """The claim table with exactly :data:`CLAIM_COLUMNS` (an empty check: no rows)."""
+    import pandas as pd
+
+    if df.empty:
+        return pd.DataFrame(columns=list(CLAIM_COLUMNS))
+    return df[list(CLAIM_COLUMNS)]
+
+
+def _check_document(df) -> dict:
+    """``check --json``'s document: {"claims": rows, "summary": counts} (see its help)."""
+    from .claims.schema import STATUSES
+
+    rows = _claims_frame(df).to_dict(orient="records")
+    n_fail = sum(r["verdict"] == "fail" for r in rows)
+    status = {s: sum(r["status"] == s for r in rows) for s in STATUSES}
+    return {"claims": rows, "summary": {"n_claims": len(rows), "n_pass": len(rows) - n_fail,
+                                        "n_fail": n_fail, "status": status}}
 
 
 @main.command()

@@ -130,6 +130,12 @@ def test_every_write_of_a_reading_command_fails_cleanly(tiny, tmp_path, command,
         before = _snapshot(work)
         with WriteFaults(work).fail(k, code) as faults:
             res = invoke(*args(work))
+        if command == "check" and "claims.csv" in faults.events[k][1]:
+            # a by-product: a warning naming the cause, and the check goes on
+            assert_no_traceback(res)
+            assert res.exit_code == 0 and "warning: cannot write" in res.output, res.output
+            assert os.strerror(code) in res.output and not (work / "claims.csv").exists()
+            continue
         _assert_clean_failure(res, work, *faults.events[k], code)
         assert len(faults.events) == k + 1, "it wrote on after a failed write"
         for name, data in _snapshot(work).items():  # each file as it was, or whole

@@ -1,0 +1,5 @@
+"""``python -m sphconv``: the ``sphconv`` command (see :mod:`sphconv.cli`), under that name."""
+from .cli import main
+
+if __name__ == "__main__":  # pragma: no branch - run as a module only
+    main(prog_name="sphconv")
