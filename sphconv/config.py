@@ -39,7 +39,7 @@ else:  # pragma: no cover
 
 from .claims import validate_expectation
 from .errors import ConfigError
-from .figures import MAP_KINDS
+from .figures import MAP_KINDS, near
 from . import scene_dims as setting_dim
 from . import scene_settings as setting
 from .fields import FieldSpec
@@ -98,8 +98,9 @@ class Study:
 # Values are checked by sphconv.validate, whose errors name the key path; parse_study
 # adds the path of the file to every ConfigError raised while it reads one.
 
-#: The parameters of every layout are scene keys of their own (jitter, base, ratio, gap):
-#: the layout registry (sphconv.particles.LAYOUTS) declares them with their defaults.
+#: The parameters of every layout are scene keys of their own (jitter, base, ratio, gap,
+#: aspect, twins): the layout registries (sphconv.particles.LAYOUTS, particles_nd.
+#: LAYOUTS_ND) declare them with their defaults.
 _LAYOUT_KEYS = layout_param_defaults_nd()
 SCENE_KEYS = ("name", "title", "description", "dim", "functions", "methods", "eta", "dx",
               "domain",
@@ -212,7 +213,7 @@ def _check_maps(k, figures, dx, eta, functions) -> None:
             continue
         for key, allowed in (("dx", dx), ("eta", etas)):
             v = spec.get(key)
-            if v is not None and not any(abs(v - a) <= 1e-9 * abs(a) for a in allowed):
+            if v is not None and not any(near(a, v) for a in allowed):
                 fail(f"{k('figures')}[{j}].{key}", f"{v!r} is not a {key} of the scene; its "
                      f"{key}: {', '.join(f'{a:g}' for a in allowed)}")
         if spec.get("function") is not None and spec["function"] not in names:
@@ -398,7 +399,7 @@ def reduced(study: Study, max_levels: int | None = None, budget_s: float | None 
         timing = s.timing if budget_s is None else replace(
             s.timing, budget_s=budget_s, **({"min_sample_s": 0.0} if budget_s == 0 else {}))
         figures = tuple({**f, "dx": None} if f.get("kind") in MAP_KINDS and f.get("dx")
-                        is not None and not any(abs(f["dx"] - d) <= 1e-9 * d for d in dx)
+                        is not None and not any(near(d, f["dx"]) for d in dx)
                         else f for f in s.figures)  # a map at a dropped dx: the default
         scenes.append(replace(s, dx=dx, timing=timing, figures=figures))
     note = f"# reduced run: max_levels={max_levels}, budget_s={budget_s}\n"

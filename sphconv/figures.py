@@ -89,7 +89,7 @@ from .validate import check_keys, choice, fail, number
 __all__ = ["FIGURE_KINDS", "FIGURE_KEYS", "MAP_KINDS", "MAP_KEYS", "MAP_MAX_PARTICLES",
            "MAP_ETA", "FORMATS", "TIME_COLUMNS", "METHOD_STYLES", "FAIL_COLOUR",
            "method_style", "key_text", "validate_figure", "validate_figures", "figure_path",
-           "map_rows", "map_cases", "PANEL_KINDS", "PANEL_KEYS", "AUTO_PANEL_SERIES",
+           "map_rows", "map_cases", "near", "PANEL_KINDS", "PANEL_KEYS", "AUTO_PANEL_SERIES",
            "default_panels"]
 
 #: File formats plots.py can write.
@@ -347,7 +347,7 @@ def figure_path(results_dir, scene: str, name: str, fmt: str = "png") -> Path:
 # ------------------------------------------------------------------ the cases of a map
 
 
-def _near(values, v: float):
+def near(values, v: float):
     """Which of ``values`` equal ``v`` to 1e-9 relative (a dx or eta read back from a table)."""
     return abs(values - v) <= 1e-9 * abs(v)
 
@@ -379,7 +379,7 @@ def _map_dx(spec: dict, table, where: str) -> float:
     dx = table["dx"].to_numpy(dtype=float)
     levels = sorted(set(dx.tolist()), reverse=True)  # coarse to fine
     if spec.get("dx") is not None:
-        hit = [d for d in levels if _near(d, spec["dx"])]
+        hit = [d for d in levels if near(d, spec["dx"])]
         if not hit:
             raise UserError(f"{where}: dx = {fmt_value(spec['dx'])} is not a dx of the scene; "
                             f"its dx: {', '.join(fmt_value(d) for d in levels)}")
@@ -422,18 +422,18 @@ def map_rows(spec: dict, table, where: str = "map"):
     func = _map_function(spec, table, where)
     t = table if func is None else table[table["function"].astype(str) == func]
     dx = _map_dx(spec, t, where)
-    t = t[_near(t["dx"].to_numpy(dtype=float), dx)]
+    t = t[near(t["dx"].to_numpy(dtype=float), dx)]
     keys = [k for k in SERIES_KEYS if k in t and k not in ("scene", "function", "eta")]
     picked = []
     for _, g in (t.groupby(keys, dropna=False, sort=False) if keys else [(None, t)]):
         etas = sorted(set(g["eta"].astype(float))) if "eta" in g else []
         if spec.get("eta") is not None:
-            eta = next((e for e in etas if _near(e, spec["eta"])), None)
+            eta = next((e for e in etas if near(e, spec["eta"])), None)
             if eta is None:
                 continue
         elif etas:
             eta = next((e for e in etas if e >= MAP_ETA), etas[-1])
-        g = g[_near(g["eta"].astype(float), eta)] if etas else g
+        g = g[near(g["eta"].astype(float), eta)] if etas else g
         picked.append(g.sort_values("seed").index[0] if "seed" in g else g.index[0])
     if not picked:
         have = sorted(set(t["eta"].astype(float)))

@@ -332,11 +332,12 @@ def get_layout(name: str) -> Layout:
     return lookup(LAYOUTS, name, "layout")
 
 
-def layout_param_defaults() -> dict:
-    """Every parameter name of every layout with its default, in registry order: the
-    scene keys of a study file.  Raises if two layouts give one name two defaults."""
+def layout_param_defaults(*registries) -> dict:
+    """Every parameter name of every layout of ``registries`` (default: :data:`LAYOUTS`)
+    with its default, in registry order: the scene keys of a study file.  Raises if two
+    layouts give one name two defaults."""
     out: dict = {}
-    for lay in LAYOUTS.values():
+    for lay in (lay for reg in (registries or (LAYOUTS,)) for lay in reg.values()):
         for p in lay.params:
             if p.name in out and out[p.name] != p.default:
                 raise ValueError(f"layout parameter {p.name!r} has two defaults "

@@ -295,14 +295,7 @@ def layout_param_defaults_nd() -> dict:
     """Every parameter name of every layout, 1D (:data:`sphconv.particles.LAYOUTS`) and
     d >= 2 (:data:`LAYOUTS_ND`), with its default, 1D names first: the layout keys of a
     study file in any dimension.  Raises if two layouts give one name two defaults."""
-    out = layout_param_defaults()
-    for lay in LAYOUTS_ND.values():
-        for p in lay.params:
-            if p.name in out and out[p.name] != p.default:
-                raise ValueError(f"layout parameter {p.name!r} has two defaults "
-                                 f"({out[p.name]!r} and {p.default!r})")
-            out.setdefault(p.name, p.default)
-    return out
+    return layout_param_defaults(LAYOUTS, LAYOUTS_ND)
 
 
 def get_layout_nd(name: str) -> LayoutND:

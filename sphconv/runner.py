@@ -135,6 +135,8 @@ def run_study(study, store, *, force=False, dry_run=False, particles=None,
 def map_particles(study, rows) -> set:
     """The cases whose per-particle files the scenes' maps draw (``error_map``,
     ``cond_map``: :func:`sphconv.figures.map_cases`)."""
+    import pandas as pd
+
     from .figures import MAP_KINDS, map_cases
 
     out: set = set()
@@ -144,8 +146,6 @@ def map_particles(study, rows) -> set:
         cases = [c for name, c in rows if name == scene.name]
         if not cases:
             continue
-        import pandas as pd
-
         table = pd.DataFrame([{**asdict(c), "n_particles": c.n_particles} for c in cases])
         mask = map_cases(scene.figures, table)
         out.update(c for c, m in zip(cases, mask.to_numpy()) if m)

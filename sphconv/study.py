@@ -107,13 +107,12 @@ class _CaseMethods:
         n = n_intervals(lo, hi, self.dx) if self.dim == 1 else n_intervals_nd(lo, hi, self.dx)
         return self.layout_entry.count(n, self.layout_kwargs)
 
-    def memory(self, threads: int = 1) -> int:
-        """Estimated peak bytes (``sphconv.sizes.memory_estimate``) with ``threads``
-        threads' scratch (the rows record one thread's, so that they do not depend on
-        the machine's core count)."""
+    def memory(self) -> int:
+        """Estimated peak bytes (``sphconv.sizes.memory_estimate``) with one thread's
+        scratch, so that rows do not depend on the machine's core count."""
         m, d = METHODS[self.method], self.dim
         basis = {"one": 1, "linear": d}.get(m.need) or math.comb(m.order + d, d)
-        return memory_estimate(self.n_particles, d, basis, threads, self.kappa * self.eta)
+        return memory_estimate(self.n_particles, d, basis, 1, self.kappa * self.eta)
 
     def field(self) -> FieldSpec:
         return make_field(self.function_name, **json.loads(self.function_params))
