@@ -11,11 +11,13 @@ NOJIT_TESTS ?= tests/test_reference.py tests/test_kernels.py tests/test_neighbou
                tests/test_cells.py tests/test_kernels_nd.py \
                tests/test_linalg.py tests/test_basis.py tests/test_methods.py
 
-.PHONY: install test test-fast test-nojit paper paper-nd stress bench clean
+.PHONY: install test test-fast test-nojit wheel-check example paper paper-nd stress bench clean
 
-$(STAMP): pyproject.toml
+# sphconv itself (editable, with the test extras) and the worked plugin example
+# examples/cspm (its methods cspm and cspm_numpy, which the tests verify and run).
+$(STAMP): pyproject.toml examples/cspm/pyproject.toml
 	$(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --disable-pip-version-check -e '.[test]'
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check -e '.[test]' -e ./examples/cspm
 	touch $(STAMP)
 
 install: $(STAMP)
@@ -23,6 +25,7 @@ install: $(STAMP)
 # The full suite (what CI runs), then the core tests without the JIT.
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
+	$(MAKE) --no-print-directory wheel-check
 	$(MAKE) --no-print-directory test-nojit
 
 # The edit loop: unit tests only (no whole studies, no worker processes).
@@ -31,6 +34,61 @@ test-fast: $(STAMP)
 
 test-nojit: $(STAMP)
 	NUMBA_DISABLE_JIT=1 $(BIN)/python -m pytest -q -p no:cacheprovider -W ignore::RuntimeWarning $(NOJIT_TESTS)
+
+# A user's first run from `pip install` (issue 15, item 5): build the wheel from a copy
+# of the sources (no stale build/ can leak into it), check that it holds the templates,
+# py.typed and LICENSE, install it (not editable) into a fresh virtual environment (its
+# dependencies from the package index; pip's cache makes that quick; --no-compile: only
+# the modules a run imports get byte-compiled, on import), then in an empty
+# folder outside the checkout: sphconv init, run, plot, check, python -m sphconv.
+# Any failing step fails the target; the temporary folder is removed in every case.
+WHEEL_FILES := $(wildcard sphconv/templates/*.toml) sphconv/py.typed
+wheel-check: $(STAMP)
+	@set -eu; start=$$(date +%s); tmp=$$(mktemp -d "$${TMPDIR:-/tmp}/sphconv-wheel-check.XXXXXX"); \
+	trap 'rm -rf "$$tmp"' EXIT; trap 'exit 130' INT TERM; \
+	mkdir "$$tmp/src" "$$tmp/dist" "$$tmp/work"; \
+	tar -cf - --exclude=__pycache__ --exclude='*.nbi' --exclude='*.nbc' \
+	    pyproject.toml README.md LICENSE sphconv | tar -xf - -C "$$tmp/src"; \
+	echo "wheel-check: building the wheel"; \
+	$(BIN)/python -m pip wheel --quiet --no-deps -w "$$tmp/dist" "$$tmp/src"; \
+	whl=$$(ls "$$tmp"/dist/sphconv-*.whl); \
+	$(BIN)/python -c 'import sys, zipfile; names = zipfile.ZipFile(sys.argv[1]).namelist(); \
+	missing = [n for n in sys.argv[2:] if n not in names]; \
+	missing += [] if any(n.endswith(".dist-info/licenses/LICENSE") for n in names) else ["LICENSE"]; \
+	sys.exit("wheel-check: the wheel lacks " + ", ".join(missing) if missing else 0)' \
+	    "$$whl" $(WHEEL_FILES); \
+	echo "wheel-check: installing $$(basename "$$whl") into a fresh virtual environment"; \
+	$(PYTHON) -m venv "$$tmp/venv"; \
+	"$$tmp/venv/bin/python" -m pip install --quiet --disable-pip-version-check --no-compile \
+	    "$$whl"; \
+	cd "$$tmp/work"; \
+	export PATH="$$tmp/venv/bin:$$PATH"; unset PYTHONPATH NUMBA_CACHE_DIR; \
+	echo "wheel-check: in $$PWD"; \
+	python -c 'import sphconv, sys; f = sphconv.__file__; \
+	sys.exit(0 if f.startswith(sys.argv[1]) else "wheel-check: imported " + f)' "$$tmp/venv/"; \
+	python -m sphconv --version; \
+	sphconv init --template smoke; \
+	sphconv run smoke.toml; \
+	sphconv plot results/smoke; \
+	sphconv check results/smoke; \
+	echo "wheel-check: installing the plugin example from its wheel"; \
+	cd "$(CURDIR)"; mkdir "$$tmp/cspm"; tar -cf - --exclude=__pycache__ --exclude='*.egg-info' \
+	    --exclude='*.nbi' --exclude='*.nbc' -C examples/cspm pyproject.toml sphconv_cspm | tar -xf - -C "$$tmp/cspm"; \
+	"$$tmp/venv/bin/python" -m pip wheel --quiet --no-deps -w "$$tmp/dist" "$$tmp/cspm"; \
+	"$$tmp/venv/bin/python" -m pip install --quiet --disable-pip-version-check --no-compile \
+	    --no-deps "$$tmp"/dist/sphconv_cspm-*.whl; \
+	cd "$$tmp/work"; sphconv list | grep -q "^  cspm " || { echo "wheel-check: cspm not listed"; exit 1; }; \
+	sphconv verify-method cspm --dim 2; \
+	echo "wheel-check: ok ($$(( $$(date +%s) - start )) s)"
+
+# The worked plugin example (examples/cspm): CSPM beside the paper's methods in 1D and
+# 2D, into results/cspm (about a minute).
+example: $(STAMP)
+	$(BIN)/sphconv verify-method cspm
+	$(BIN)/sphconv run examples/cspm/study.toml --out results/cspm
+	$(BIN)/sphconv plot results/cspm --format png
+	$(BIN)/sphconv check results/cspm --report results/cspm/report.md
+	$(BIN)/python -m sphconv.readme
 
 paper: $(STAMP)
 	$(BIN)/sphconv run configs/paper.toml

@@ -12,8 +12,10 @@ from .methods import METHODS, get_method
 from .neighbours import windows
 from .particles import LAYOUTS, make_particles
 from .particles_nd import LAYOUTS_ND
+from .particle_files import load_particles
+from .user_fields import check_function
 
 __version__ = "0.1.0"
 __all__ = ["gradient", "prepare", "run_prepared", "Prepared", "GradientResult",
            "DEFAULT_COND_LIMIT", "KERNELS", "get_kernel", "METHODS", "get_method", "windows",
-           "LAYOUTS", "LAYOUTS_ND", "make_particles"]
+           "LAYOUTS", "LAYOUTS_ND", "make_particles", "load_particles", "check_function"]

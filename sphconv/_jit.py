@@ -24,6 +24,8 @@ also apply to the implementations of ``numba.extending.overload``.
 """
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import os
 import stat
 import sys
@@ -43,7 +45,8 @@ OPTIONS = {"cache": True, "error_model": "numpy", "fastmath": False}
 JIT_OPTIONS = {k: v for k, v in OPTIONS.items() if k != "cache"}
 
 
-def jit(fn=None, *, parallel: bool = False, inline: bool = False, wrappers: bool = True):
+def jit(fn: Callable | None = None, *, parallel: bool = False, inline: bool = False,
+        wrappers: bool = True) -> Callable:
     """Decorator: ``@jit``, ``@jit(parallel=True)``, ``@jit(inline=True)`` or
     ``@jit(wrappers=False)`` (no Python or C entry point is compiled: for a function
     that only jitted code calls, directly or through its address; Python cannot call

@@ -410,7 +410,8 @@ def _write_points_and_slopes(root: Path, points, slope_rows) -> list[Path]:
 
 
 def write_analysis(results_dir, targets=(1e-2, 1e-4, 1e-6, 1e-8)) -> list[Path]:
-    """:func:`write_slopes` plus cheapest.md (the :func:`cheapest_table` of rmse)."""
+    """:func:`write_slopes` plus cheapest.md (the :func:`cheapest_table` of rmse) and
+    methods.md (``sphconv.method_table``: every method side by side)."""
     root = Path(results_dir)
     points, slope_rows = analyse(read_cases(root))  # once, for the tables and cheapest.md
     paths = _write_points_and_slopes(root, points, slope_rows)
@@ -419,4 +420,9 @@ def write_analysis(results_dir, targets=(1e-2, 1e-4, 1e-6, 1e-8)) -> list[Path]:
 
     text = cheapest_table(None, targets, points=points)
     atomic_write(md, lambda p: p.write_text(text))
-    return paths + [md]
+    from .method_table import methods_table
+
+    mt = root / "methods.md"
+    table = methods_table(read_cases(root), slope_rows)
+    atomic_write(mt, lambda p: p.write_text(table))
+    return paths + [md, mt]

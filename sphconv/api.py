@@ -43,10 +43,11 @@ from dataclasses import dataclass
 
 import numba
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .checks import first_nonfinite, flag_overflow, flag_overflow_rows, scan_particles
 from .compilenote import first_call, is_warm
-from .api_nd import bind_nd, prepare_nd, take_rows
+from .api_nd import PreparedND, bind_nd, prepare_nd, take_rows
 from .kernels import Kernel, get_kernel
 from .methods import Method, get_method
 from .methods.cells_rk import rk_tables
@@ -260,7 +261,8 @@ def _check_positions(x, volume):
             " (sort the particles and merge coincident ones)")
 
 
-def prepare(x, volume, h, kernel="cubic_spline", kappa=None) -> Prepared:
+def prepare(x: ArrayLike, volume: ArrayLike, h: float, kernel: str = "cubic_spline",
+            kappa: float | None = None) -> Prepared | PreparedND:
     """Validate particles, ``h`` and the kernel; find the neighbours once.
 
     Parameters
@@ -341,7 +343,7 @@ def evaluate_into(prepared: Prepared, method: Method, f: np.ndarray, cond_limit:
     """
     nd = out.work is not None
     routine = method.nd_routine if nd else method.routine
-    run = _run_nd if nd else _run
+    run = (_run_plugin if method.engine == "plugin" else _run_nd) if nd else _run
     if not is_warm(routine):  # the first call in this process: compiles, or loads the cache
         with first_call(routine, f"{method.name} ({routine.__name__})"):
             run(prepared, routine, method.order, f, cond_limit, out)
@@ -369,6 +371,12 @@ def _run_nd(prepared, routine, order, f, cond_limit, out):
     flag_overflow_rows(grad3.reshape(prepared.n, -1), out.flag)
 
 
+def _run_plugin(prepared, routine, order, f, cond_limit, out):
+    """A user's method (``sphconv.plugin_run.PluginRoutine``), on the cells engine's
+    prepared particles."""
+    routine.run(prepared, f, cond_limit, out)
+
+
 class BoundCall:
     """A validated evaluation, ready to run: ``call()`` runs ``evaluate_into`` into
     ``call.result`` with the thread count of ``call.threads`` (``sphconv.threads``:
@@ -393,7 +401,9 @@ class BoundCall:
             evaluate_into(self.prepared, self.method, self.f, self.cond_limit, self.result)
 
 
-def bind(method, prepared: Prepared, f, cond_limit=DEFAULT_COND_LIMIT, out=None):
+def bind(method: str, prepared: Prepared | PreparedND, f: ArrayLike,
+         cond_limit: float = DEFAULT_COND_LIMIT,
+         out: GradientResult | None = None) -> tuple[BoundCall, GradientResult]:
     """Validate once; return ``(call, result)``, where ``call()`` (a ``BoundCall``)
     re-runs the routine into ``result`` (a ``GradientResult``).
 
@@ -420,8 +430,9 @@ def bind(method, prepared: Prepared, f, cond_limit=DEFAULT_COND_LIMIT, out=None)
     return call, out
 
 
-def run_prepared(method, prepared: Prepared, f, cond_limit=DEFAULT_COND_LIMIT,
-                 out=None) -> GradientResult:
+def run_prepared(method: str, prepared: Prepared | PreparedND, f: ArrayLike,
+                 cond_limit: float = DEFAULT_COND_LIMIT,
+                 out: GradientResult | None = None) -> GradientResult:
     """Gradient of ``f`` (shape (n,)) by ``method`` on ``prepared`` particles (see ``prepare``).
 
     The same numbers as ``gradient`` on the same inputs; only ``f``, ``method`` and
@@ -434,8 +445,9 @@ def run_prepared(method, prepared: Prepared, f, cond_limit=DEFAULT_COND_LIMIT,
     return res
 
 
-def gradient(method, x, volume, f, h, kernel="cubic_spline", kappa=None,
-             cond_limit=DEFAULT_COND_LIMIT) -> GradientResult:
+def gradient(method: str, x: ArrayLike, volume: ArrayLike, f: ArrayLike, h: float,
+             kernel: str = "cubic_spline", kappa: float | None = None,
+             cond_limit: float = DEFAULT_COND_LIMIT) -> GradientResult:
     """Gradient of the field ``f`` sampled at the particles ``x``.
 
     Parameters

@@ -253,10 +253,13 @@ def _registry() -> dict:
     from .particles import LAYOUTS
     from .particles_nd import LAYOUTS_ND
 
+    from .plugin_run import installed_methods
+
     methods = [{"name": m.name, "equation": m.equation,
                 "degree": None if m.degree < 0 else int(m.degree),
                 "min_neighbours": int(m.min_neighbours), "form": m.form, "dims": list(m.dims),
-                "engine": m.engine, "description": m.description} for m in METHODS.values()]
+                "engine": m.engine, "description": m.description}
+               for m in [*METHODS.values(), *installed_methods()]]
     kernels = [{"name": k.name, "kappa": k.kappa, "sigma": k.sigma, "note": k.note}
                for k in KERNELS.values()]
     functions = [{"name": f.name, "dims": list(f.dims), "formula": f.formula,
@@ -274,7 +277,8 @@ def _registry() -> dict:
 @main.command("list")
 @click.option("--json", "as_json", is_flag=True, help=_JSON_HELP)
 def list_cmd(as_json):
-    """List the registered methods, kernels, test functions and layouts.
+    """List the registered methods (with installed plugins), kernels, test functions and
+    layouts.
 
     \b
     --json prints {"methods": [...], "kernels": [...], "functions": [...],
@@ -465,6 +469,16 @@ def matrix(results_dir):
         atomic_write(root / "offset_digits.md", lambda p: p.write_text(offsets))
         click.echo(offsets)
 
+
+from .cli_init import init as _init_cmd  # noqa: E402
+main.add_command(_init_cmd)
+from .cli_results import compare_cmd as _compare_cmd, merge_cmd as _merge_cmd  # noqa: E402
+main.add_command(_compare_cmd)
+main.add_command(_merge_cmd)
+
+from .cli_methods import verify_method  # noqa: E402  (commands in their own modules)
+
+main.add_command(verify_method)
 
 if __name__ == "__main__":  # pragma: no cover
     main()

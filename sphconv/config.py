@@ -21,7 +21,8 @@ File layout (the README's configuration reference explains every key)::
     [defaults]         any scene setting below, applied to every scene
     [[scenes]]         name, title, description, functions, methods, eta, dx,
                        domain, layout and its parameters (jitter, base, ratio,
-                       gap: see sphconv.particles.LAYOUTS), seeds, kernel,
+                       gap: see sphconv.particles.LAYOUTS; or particle files,
+                       layout = { file(s) = ... }: sphconv.particle_scenes), seeds, kernel,
                        kappa, volumes, cond_limit, singular, timing, figures, expect
 """
 from __future__ import annotations
@@ -46,8 +47,10 @@ from .fields import FieldSpec
 from .kernels import KERNELS
 from .limits import (MAX_BUDGET_S, MAX_REPEATS, MAX_RETRIES, MAX_ROWS, MAX_STUDY_BYTES,
                      MAX_WORKERS)
+from .particle_scenes import file_layout
 from .particles import LAYOUTS
 from .particles_nd import LAYOUTS_ND, layout_param_defaults_nd
+from .plugins import add_study_folder
 from .sizes import check_product, check_support, dx_levels, scene_rows
 from .timing import Timing
 from .validate import boolean, check_keys, choice, fail, integer, number, string
@@ -169,7 +172,8 @@ def _check_defaults(defaults: dict) -> None:
               "dim": setting_dim.dim, "seeds": setting.seeds, "domain": _default_domain,
               "volumes": lambda v, key: choice(v, key, ("uniform", "voronoi", "shepard"),
                                                "volume rule"),
-              "layout": lambda v, key: choice(v, key, {**LAYOUTS_ND, **LAYOUTS}, "layout"),
+              "layout": lambda v, key: None if isinstance(v, dict) else choice(  # files:
+                  v, key, {**LAYOUTS_ND, **LAYOUTS}, "layout"),  # checked per scene
               "kappa": setting.positive,
               "cond_limit": setting.positive,
               **{name: (lambda p: lambda v, key: setting.param_values(p, v, key))(p)
@@ -185,7 +189,7 @@ def _merged(key, raw, defaults):
     check_keys(raw, key, SCENE_KEYS)
     merged = {**_BUILTIN_DEFAULTS, **defaults, **raw}
     for req in ("name", "functions", "methods", "eta", "dx"):
-        if req not in merged:
+        if req not in merged and not (req == "dx" and isinstance(merged["layout"], dict)):
             fail(key, f"missing required key '{req}'")
 
     def k(name):
@@ -221,7 +225,7 @@ def _check_maps(k, figures, dx, eta, functions) -> None:
                  f"of the scene; its functions: {', '.join(sorted(names))}")
 
 
-def _scene(i, raw, defaults):
+def _scene(i, raw, defaults, path="<string>"):
     """Why this is long: one scene's settings, read in the order their checks depend on
     each other (dim first: the domain, layout, volumes, methods and functions allowed
     follow from it), into one Scene."""
@@ -233,7 +237,8 @@ def _scene(i, raw, defaults):
     methods = setting.methods(merged["methods"], k("methods"))
     setting_dim.methods_in(methods, k("methods"), dim)
     kernels = setting.kernels(merged["kernel"], k("kernel"))
-    layout = setting_dim.layout(merged["layout"], k("layout"), dim)
+    files = isinstance(merged["layout"], dict)  # particle files: sphconv.particle_scenes
+    layout = None if files else setting_dim.layout(merged["layout"], k("layout"), dim)
     seeds = setting.seeds(merged["seeds"], k("seeds"))
     kappa = setting.positive(merged.get("kappa"), k("kappa"))
     volumes = setting_dim.volumes(merged.get("volumes"), k("volumes"), dim)
@@ -241,12 +246,18 @@ def _scene(i, raw, defaults):
     setting_dim.singular_in(singular, k("singular"), dim)
     figs, exps = _figures_and_claims(key, k, raw, merged)
     eta = setting.eta(merged["eta"], k("eta"), methods)
-    layout_params = _layout_params(k, layout, merged)
-    domain = (lo[0], hi[0]) if dim == 1 else (lo, hi)
-    dx = dx_levels(k("dx"), merged["dx"], domain, layout, layout_params)
+    if files:
+        lo, hi, layout, layout_params, dx, volumes = file_layout(
+            merged["layout"], k("layout"), dim=dim, box=(lo, hi), dx_raw=merged.get("dx"),
+            domain_given="domain" in raw or "domain" in defaults, dx_key=k("dx"),
+            volumes=volumes, path=path)
+    else:
+        layout_params = _layout_params(k, layout, merged)
+        domain = (lo[0], hi[0]) if dim == 1 else (lo, hi)
+        dx = dx_levels(k("dx"), merged["dx"], domain, layout, layout_params)
     check_support(k("eta"), merged["eta"], eta, dx,
                   [KERNELS[kn].kappa if kappa is None else kappa for kn in kernels])
-    functions = setting.functions(merged["functions"], k("functions"), dim=dim)
+    functions = setting.functions(merged["functions"], k("functions"), dim=dim, box=(lo, hi))
     _check_maps(k, figs, dx, eta, functions)
     return Scene(
         name=name,
@@ -332,7 +343,7 @@ def _study(data: dict, text: str, path: str) -> Study:
         fail("scenes", f"expected a list of tables ([[scenes]]); got {scenes_raw!r:.80}")
     scenes, rows = [], 0
     for i, raw in enumerate(scenes_raw):
-        scenes.append(_scene(i, raw, defaults))
+        scenes.append(_scene(i, raw, defaults, path))
         rows += check_product(f"scenes[{i}]", scene_rows(scenes[-1]))
         if rows > MAX_ROWS:
             fail(f"scenes[{i}]", f"brings the study to {rows:,} cases, more than the "
@@ -426,6 +437,7 @@ def load_study(path) -> Study:
         Naming the file: it is missing or unreadable, or as :func:`parse_study`.
     """
     p = Path(path)
+    add_study_folder(p)  # a user's plugin module beside the study imports (sphconv.plugins)
     try:
         if p.is_file() and p.stat().st_size > MAX_STUDY_BYTES:
             raise ConfigError(f"the file is {p.stat().st_size:,} bytes, more than the "

@@ -13,7 +13,8 @@ and returns f (N,) and the gradient (N, d).  ``make_field(name, label=None, **pa
 validates the parameters and returns a ``FieldSpec`` whose ``label`` is stable (it
 names the case in tables and figures; a ``label`` given replaces the generated one),
 whose ``dims`` are the dimensions it accepts with these parameters and whose call
-checks the shape of x.
+checks the shape of x.  A ``name`` of the form ``"package.module:function"`` is a
+user's function instead (contract, check and label: :mod:`sphconv.user_fields`).
 
 * ``power``  scale * (x - c)^p + offset        p a whole number >= 0
 * ``poly``   sum_k coeffs[k] (x - c)^k
@@ -217,6 +218,11 @@ class FieldSpec:
     given_label: str | None = None
 
     def __post_init__(self):
+        if _is_spec(self.name):  # a user's "module:function" (sphconv.user_fields)
+            user_fields.check_params(self.name, self.params)
+            if self.given_label is not None:
+                check_label(self.given_label)
+            return
         spec = lookup(FIELDS, self.name, "function")
         for key in self.params:
             if key not in spec.params:
@@ -230,6 +236,8 @@ class FieldSpec:
         return self._dims()[0]
 
     def _dims(self) -> tuple[tuple, str]:
+        if _is_spec(self.name):
+            return user_fields.declared_dims(self.name), ""
         spec = FIELDS[self.name]
         if spec.dims == (1,):
             return (1,), ""
@@ -244,6 +252,8 @@ class FieldSpec:
     def label(self) -> str:
         if self.given_label is not None:
             return self.given_label
+        if _is_spec(self.name):
+            return user_fields.label_of(self.name, self.params, _fmt)
         base = FIELDS[self.name].params
         shown = {k: v for k, v in self.params.items() if v != base[k]}
         if self.name == "power":
@@ -258,6 +268,8 @@ class FieldSpec:
         return json.dumps(self.params, sort_keys=True)
 
     def __call__(self, x):
+        if _is_spec(self.name):
+            return self._call_user(_real_array(x))
         spec = FIELDS[self.name]
         if spec.dims == (1,):
             return spec.evaluate(_real_array(x), **self.params)
@@ -271,6 +283,22 @@ class FieldSpec:
             raise ValueError(f"function {self.name!r} takes x of shape {shapes}: it accepts "
                              f"dim {self.dims_text()}; got x of shape {arr.shape}")
         return spec.evaluate(arr, **self.params)
+
+    def _call_user(self, arr):
+        """A user's function (sphconv.user_fields): x (N,) in 1D or (N, d) with d in its
+        dims; its output checked there."""
+        dims = self.dims
+        if not (arr.ndim == 1 and 1 in dims or arr.ndim == 2 and arr.shape[1] in dims
+                and arr.shape[1] > 1):
+            shapes = " or ".join(["(N,)"] * (1 in dims) + [f"(N, {d})" for d in dims if d > 1])
+            raise ValueError(f"test function {self.name!r} takes x of shape {shapes}; got x "
+                             f"of shape {arr.shape}")
+        return user_fields.evaluate(self.name, self.params, arr)
+
+
+def _is_spec(name) -> bool:
+    """Whether ``name`` is a user's ``"module:function"`` rather than a registry name."""
+    return isinstance(name, str) and ":" in name and plugins.is_spec(name)
 
 
 def check_label(label) -> str:
@@ -324,6 +352,7 @@ FIELDS: dict[str, Field] = {
 }
 # The functions of x in d = 1, 2, 3 (sphconv.fields_nd uses _ipow and _libm above).
 from . import fields_nd  # noqa: E402
+from . import plugins, user_fields  # noqa: E402
 
 FIELDS.update((e[0], Field(*e, dims=(1, 2, 3))) for e in fields_nd.ENTRIES)
 
@@ -334,7 +363,10 @@ def make_field(name: str, *, label: str | None = None, **params) -> FieldSpec:
     Parameters
     ----------
     name : str
-        A name of :data:`FIELDS` (``sphconv list`` prints them with their parameters).
+        A name of :data:`FIELDS` (``sphconv list`` prints them with their parameters),
+        or a user's ``"package.module:function"`` (:mod:`sphconv.user_fields`), whose
+        parameters are passed on as given (JSON values) and not checked against the
+        function (the study loader checks it: ``user_fields.check_function``).
     label : str, optional
         Replaces the generated label (checked by :func:`check_label`); no function has a
         parameter of that name.
@@ -354,6 +386,8 @@ def make_field(name: str, *, label: str | None = None, **params) -> FieldSpec:
         :func:`check_field_param`), or the parameters of an nD function whose lengths
         disagree on the dimension; or the label breaks :func:`check_label`.
     """
+    if _is_spec(name):  # a user's function: its parameters are passed on as given
+        return FieldSpec(name, user_fields.check_params(name, params), label)
     lookup(FIELDS, name, "function")
     return FieldSpec(name, _checked_params(name, params), label)
 

@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 from .api import Prepared, evaluate_into
-from .methods import METHODS
+from .methods import METHODS, get_method
 
 __all__ = ["POLICIES", "FALLBACK", "apply_policy", "check_policy"]
 
@@ -36,8 +36,11 @@ def check_policy(policy: str, method: str) -> str | None:
     """Return None if ``policy`` applies to ``method``, else the reason it does not."""
     if policy not in POLICIES:
         return f"unknown singular policy {policy!r}; allowed: {', '.join(POLICIES)}"
-    if policy == "lstsq" and (not METHODS[method].name.startswith("rk")
-                              or METHODS[method].routine is None):
+    if policy != "nan" and method not in METHODS:
+        return (f"a user's method ({method!r}) has no {policy!r} policy (its chain and "
+                f"solves are built for the registry's methods); flagged particles stay NaN")
+    if policy == "lstsq" and (not get_method(method).name.startswith("rk")
+                              or get_method(method).routine is None):
         return (f"the 'lstsq' policy needs a reproducing kernel rk_p on the line engine, "
                 f"not {method!r}")
     return None

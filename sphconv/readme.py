@@ -25,6 +25,8 @@ BLOCKS = {
     "offset-digits": "results/stress/offset_digits.md",
     "stability-nd": "results/stress_nd/stability.md",
     "bench-targets": "results/bench/targets.md",
+    "cspm-methods": "results/cspm/methods.md",
+    "cspm-report": "results/cspm/report.md",
 }
 #: Blocks generated from the code itself rather than from a results file.
 CODE_BLOCKS = {

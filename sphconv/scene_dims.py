@@ -18,7 +18,7 @@ In 1D every check here gives what sphconv.scene_settings gave before 2D and 3D e
 from __future__ import annotations
 
 from . import scene_settings as setting
-from .methods import METHODS
+from .methods import get_method
 from .particles_nd import DIMS, LAYOUTS_ND, layout_for
 from .validate import choice, fail, integer
 
@@ -72,8 +72,9 @@ def volumes(v, key, d: int):
 def methods_in(methods, key, d: int) -> None:
     """Every method runs in dimension ``d``."""
     for j, m in enumerate(methods):
-        if d not in METHODS[m].dims:
-            fail(f"{key}[{j}]", f"method {m!r} runs in dim {', '.join(map(str, METHODS[m].dims))}"
+        dims = get_method(m).dims
+        if d not in dims:
+            fail(f"{key}[{j}]", f"method {m!r} runs in dim {', '.join(map(str, dims))}"
                                 f", not in dim {d}")
 
 

@@ -14,8 +14,10 @@ import re
 from .fields import FIELDS, check_field_param, check_label, make_field
 from .figures import validate_figures
 from .kernels import KERNELS
+from .errors import ConfigError
 from .limits import MAX_SEED
 from .methods import METHODS
+from .plugins import is_spec
 from .policy import POLICIES, check_policy
 from .validate import check_keys, choice, fail, integer, listed, number, pair, string
 
@@ -25,13 +27,16 @@ __all__ = ["functions", "eta", "param_values", "seeds", "positive", "volumes", "
 _NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
 
 
-def functions(v, key, dim=1):
+def functions(v, key, dim=1, box=None):
     """The scene's functions: names, or tables of a name, parameters and an optional
     ``label`` (replacing the generated one, see ``sphconv.fields.check_label``), each
     parameter checked at its own key (``functions[0].p``).  Every function must accept
     the scene's ``dim`` (its error names the function, the dim and the dims it accepts;
     ``dim=None`` skips that check, for a ``[defaults]`` list that scenes of several
-    dims may use); a label may not repeat the label of another function of the scene."""
+    dims may use); a label may not repeat the label of another function of the scene.
+    A name ``"package.module:function"`` is a user's function: it must load, and with
+    ``dim`` and ``box`` (the scene's ``(lo, hi)``) it is checked on the domain
+    (``sphconv.user_fields.check_function``: shapes, finiteness, gradient)."""
     out = []
     for i, item in enumerate(listed(v, key, what="functions (names or tables)")):
         k = f"{key}[{i}]"
@@ -46,6 +51,9 @@ def functions(v, key, dim=1):
             label = params.pop("label", None)
         else:
             fail(k, f"expected a function name or table; got {item!r}")
+        if is_spec(name):
+            out.append(_user_function(k, name, label, params, dim, box))
+            continue
         choice(name, f"{k}.name" if isinstance(item, dict) else k, FIELDS, "function")
         for p, value in params.items():
             try:
@@ -67,6 +75,28 @@ def functions(v, key, dim=1):
         out.append(spec)
     _distinct_labels(v, key, out)
     return tuple(out)
+
+
+def _user_function(k, name, label, params, dim, box):
+    """A user's ``"module:function"`` entry at ``k``, loaded and checked (see functions)."""
+    from . import user_fields
+
+    if label is not None:
+        try:
+            check_label(label)
+        except ValueError as e:
+            fail(f"{k}.label", str(e))
+    try:
+        spec = make_field(name, label=label, **params)
+        user_fields.load(name)
+        if dim is not None and box is not None:
+            user_fields.check_function(name, dim, box[0], box[1], spec.params)
+        elif dim is not None and dim not in spec.dims:
+            raise ValueError(f"test function {name!r} declares dims = {spec.dims}, not dim "
+                             f"{dim}")
+    except ValueError as e:
+        fail(k, str(e))
+    return spec
 
 
 def _distinct_labels(v, key, specs):
@@ -157,12 +187,35 @@ def domain(v, key):
 
 
 def methods(v, key):
-    """Registered method names, none twice."""
-    methods = tuple(choice(m, f"{key}[{j}]", METHODS, "method")
+    """Method names, none twice: registered ones, ``"module:attr"`` specs of user
+    methods, or the names installed plugins register (``sphconv.plugin``)."""
+    methods = tuple(_method(m, f"{key}[{j}]")
                     for j, m in enumerate(listed(v, key, what="method names")))
     if len(set(methods)) != len(methods):
         fail(key, f"lists a method twice: {list(methods)}")
     return methods
+
+
+def _method(m, key):
+    """One method name: a built-in one, else a user's, loaded now (so that a wrong spec or
+    a broken plugin is reported with its key path, before anything runs)."""
+    if isinstance(m, str) and m not in METHODS:
+        from .plugin_run import find_method
+        from .plugins import entry_point_names
+
+        try:
+            find_method(m)
+            return m
+        except ValueError as e:
+            fail(key, str(e))
+        except KeyError:
+            plugins = entry_point_names()
+            extra = f"; installed plugins: {', '.join(plugins)}" if plugins else ""
+            try:
+                choice(m, key, METHODS, "method")
+            except ConfigError as e:
+                fail(key, f"{e.message}{extra}; or name a user method as \"module:function\"")
+    return choice(m, key, METHODS, "method")
 
 
 def singular(v, key, methods):

@@ -27,12 +27,15 @@ import numpy as np
 
 from .api import bind, prepare
 from .config import Scene, Study
-from .fields import FieldSpec, make_field
+from .fields import FIELDS, FieldSpec, make_field
 from .kernels import get_kernel
-from .methods import METHODS
+from .methods import METHODS, get_method
 from .norms import error_norms, roundoff_floor
+from .particle_files import FILE_LAYOUT, case_count, case_particles, file_entry
 from .particles import make_particles, n_intervals
 from .particles_nd import layout_for, n_intervals_nd, shepard_volumes
+from .plugin_pairs import pair_list_bytes
+from .plugins import plugin_fingerprint
 from .policy import apply_policy
 from .schema import COLUMNS, failed_row, result_row
 from .sizes import memory_estimate
@@ -89,7 +92,9 @@ class _CaseMethods:
 
     @property
     def layout_entry(self):
-        """The layout's registry entry in this case's dimension."""
+        """The layout's registry entry in this case's dimension (particle files: theirs)."""
+        if self.layout == FILE_LAYOUT:
+            return file_entry(self.dim)
         return layout_for(self.layout, self.dim)
 
     @property
@@ -103,6 +108,8 @@ class _CaseMethods:
 
     @property
     def n_particles(self) -> int:
+        if self.layout == FILE_LAYOUT:  # recorded in layout_params when the study loaded
+            return case_count(self)
         lo, hi = self.lo_hi
         n = n_intervals(lo, hi, self.dx) if self.dim == 1 else n_intervals_nd(lo, hi, self.dx)
         return self.layout_entry.count(n, self.layout_kwargs)
@@ -110,16 +117,25 @@ class _CaseMethods:
     def memory(self) -> int:
         """Estimated peak bytes (``sphconv.sizes.memory_estimate``) with one thread's
         scratch, so that rows do not depend on the machine's core count."""
-        m, d = METHODS[self.method], self.dim
+        m, d = get_method(self.method), self.dim
         basis = {"one": 1, "linear": d}.get(m.need) or math.comb(m.order + d, d)
-        return memory_estimate(self.n_particles, d, basis, 1, self.kappa * self.eta)
+        total = memory_estimate(self.n_particles, d, basis, 1, self.kappa * self.eta)
+        if m.engine == "plugin":  # a user's method gets the pair list of sphconv.plugin
+            total += pair_list_bytes(self.n_particles, d, self.kappa * self.eta)
+        return total
 
     def field(self) -> FieldSpec:
         return make_field(self.function_name, **json.loads(self.function_params))
 
     def key(self, version: str) -> str:
-        """The cache key (and ``case_id``): a hash of every field and the code version."""
+        """The cache key (and ``case_id``): a hash of every field and the code version,
+        and of the code of a user's method or function (``sphconv.plugins.
+        source_fingerprint``: a changed plugin recomputes its cases; built-in names add
+        nothing, so their keys are unchanged)."""
         blob = json.dumps(asdict(self), sort_keys=True) + version
+        blob += "".join(f"+{plugin_fingerprint(name)}" for name in (self.method,
+                                                                    self.function_name)
+                        if name not in METHODS and name not in FIELDS)
         return hashlib.sha256(blob.encode()).hexdigest()[:20]
 
 
@@ -134,7 +150,8 @@ Case = make_dataclass(
 
 
 def _scene_cases(scene: Scene):
-    entry = layout_for(scene.layout, scene.dim)
+    entry = (file_entry(scene.dim) if scene.layout == FILE_LAYOUT
+             else layout_for(scene.layout, scene.dim))
     vol = scene.volumes or ("uniform" if entry.uniform_volumes else "voronoi")
     box = json.dumps([list(ab) for ab in scene.box]) if scene.dim > 1 else ""
     for fspec in scene.functions:
@@ -323,6 +340,8 @@ def compute_group(cases, timings, threads, want_particles=(), on_start=None):
 def _positions(case: Case):
     """The case's particles, ``make_particles`` on its layout and domain (uniform volumes
     where the case's are Shepard's: those are computed per h)."""
+    if case.layout == FILE_LAYOUT:  # read from the user's file (sphconv.particle_files)
+        return case_particles(case)
     lo, hi = case.lo_hi
     vol = "uniform" if case.volumes == "shepard" else case.volumes
     return make_particles(case.layout, lo, hi, case.dx, dim=case.dim, seed=case.seed,

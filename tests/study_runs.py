@@ -4,7 +4,8 @@ One reduced run of each committed study per test session, shared by the modules 
 read it (test_paper_quick, test_stress, test_committed_results): the same command as
 `make test` would otherwise run three times.
 
-``reduced_run(name, tmp_path_factory)`` runs ``sphconv run`` on configs/<name>.toml with
+``reduced_run(name, tmp_path_factory)`` runs ``sphconv run`` on configs/<name>.toml (or
+the file :data:`CONFIGS` names) with
 the coarsest dx levels of :data:`REDUCED` and the minimum repeats (``--budget 0``) into a
 session temporary folder the first time it is asked, and returns that folder.  A reader
 may add files beside the tables (figures, a report) but must not change the tables.
@@ -22,7 +23,10 @@ from sphconv.cli import main
 #: stress's 3 cover every scene's breakdown at the coarse end; paper2d's 4 of 8 (N up to
 #: 6,561) and paper3d's 2 of 5 (N up to 1,331) give the claims that hold there in
 #: seconds; stress_nd's coarsest its breakdowns.
-REDUCED = {"paper": 6, "stress": 3, "paper2d": 4, "paper3d": 2, "stress_nd": 1}
+#: cspm (the plugin example, examples/cspm/study.toml) keeps 3 of its 5 or 6 levels.
+REDUCED = {"paper": 6, "stress": 3, "paper2d": 4, "paper3d": 2, "stress_nd": 1, "cspm": 3}
+#: Study files not in configs/.
+CONFIGS = {"cspm": "examples/cspm/study.toml"}
 _RUNS: dict[str, Path] = {}
 
 
@@ -30,7 +34,8 @@ def reduced_run(name: str, tmp_path_factory) -> Path:
     """The results folder of the reduced run of configs/<name>.toml (run once)."""
     if name not in _RUNS:
         out = tmp_path_factory.mktemp(f"{name}-reduced")
-        res = CliRunner().invoke(main, ["run", f"configs/{name}.toml", "--out", str(out), "-q",
+        cfg = CONFIGS.get(name, f"configs/{name}.toml")
+        res = CliRunner().invoke(main, ["run", cfg, "--out", str(out), "-q",
                                         "--max-levels", str(REDUCED[name]), "--budget", "0"],
                                  catch_exceptions=False)
         assert res.exit_code == 0, res.output

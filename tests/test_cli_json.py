@@ -87,7 +87,10 @@ def test_list_json_has_every_registry_with_its_fields():
     assert r.exit_code == 0, r.output
     doc = _json_stdout(r)
     assert list(doc) == ["methods", "kernels", "functions", "layouts"]
-    assert [m["name"] for m in doc["methods"]] == list(METHODS)
+    from sphconv.plugins import entry_point_names
+
+    # the built-in methods, then the installed plugins (make install adds examples/cspm)
+    assert [m["name"] for m in doc["methods"]] == [*METHODS, *entry_point_names()]
     assert [k["name"] for k in doc["kernels"]] == list(KERNELS)
     by_name = {m["name"]: m for m in doc["methods"]}
     assert by_name["sph"]["degree"] is None  # the text's "none"

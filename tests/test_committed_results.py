@@ -1,5 +1,5 @@
-"""A fresh run reproduces the committed results/paper, results/stress and the 2D/3D
-results/paper2d, paper3d and stress_nd bit for bit, and
+"""A fresh run reproduces the committed results/paper, results/stress, the 2D/3D
+results/paper2d, paper3d and stress_nd, and the plugin example's results/cspm bit for bit, and
 the committed tables stay readable by `plot`, `check` and `matrix`, and a schema-1 table
 (tests/data/results_v1) is upgraded by the reader.
 
@@ -43,8 +43,8 @@ def _keyed(df: pd.DataFrame) -> pd.DataFrame:
     return out
 
 
-#: The committed studies (the nD ones of issue 14 included).
-STUDIES = ["paper", "stress", "paper2d", "paper3d", "stress_nd"]
+#: The committed studies (the nD ones of issue 14 included, and the plugin example's).
+STUDIES = ["paper", "stress", "paper2d", "paper3d", "stress_nd", "cspm"]
 
 
 @pytest.fixture(scope="module", params=STUDIES)
@@ -150,7 +150,7 @@ def test_the_committed_tables_are_the_current_schema(committed_copy):
         assert "layout_params" in pd.read_parquet(committed_copy / name / "cases.parquet")
 
 
-@pytest.mark.parametrize("name", ["paper", "paper2d", "paper3d"])
+@pytest.mark.parametrize("name", ["paper", "paper2d", "paper3d", "cspm"])
 def test_check_passes_every_claim_on_the_committed_paper(committed_copy, name):
     res = CliRunner().invoke(main, ["check", str(committed_copy / name)],
                              catch_exceptions=False)

@@ -62,3 +62,33 @@ def test_shell_completion_script(shell, marker):
                          text=True, timeout=120)
     assert run.returncode == 0, run.stderr
     assert marker in run.stdout
+
+
+def _public_functions():
+    import inspect
+
+    import sphconv
+    import sphconv.plugin
+    import sphconv.testing
+
+    for mod in (sphconv, sphconv.plugin, sphconv.testing):
+        for name in mod.__all__:
+            obj = getattr(mod, name)
+            # functions written in Python (the jitted building blocks are Numba's)
+            if inspect.isfunction(obj):
+                yield f"{mod.__name__}.{name}", obj
+
+
+def test_the_public_api_is_annotated():
+    # py.typed promises types: every parameter and return of every public function
+    import inspect
+
+    found = dict(_public_functions())
+    assert {"sphconv.gradient", "sphconv.prepare", "sphconv.plugin.method",
+            "sphconv.testing.check_method"} <= set(found)
+    for name, fn in found.items():
+        sig = inspect.signature(fn)
+        missing = [p.name for p in sig.parameters.values()
+                   if p.annotation is inspect.Parameter.empty and p.kind is not p.VAR_KEYWORD]
+        assert not missing, f"{name}: parameters without annotations: {missing}"
+        assert sig.return_annotation is not inspect.Signature.empty, f"{name}: no return type"

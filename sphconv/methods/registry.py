@@ -170,5 +170,15 @@ METHODS: dict[str, Method] = {
 
 
 def get_method(name: str) -> Method:
-    """Look a method up by name; ValueError names the allowed ones."""
+    """Look a method up by name: a built-in one of ``METHODS``, else a user's
+    (``sphconv.plugin``: a ``"module:attr"`` spec, or the name of an installed plugin of
+    the entry-point group ``sphconv.methods``); ValueError names the allowed ones, or
+    what is wrong with the user's."""
+    if isinstance(name, str) and name not in METHODS:
+        from ..plugin_run import find_method
+
+        try:
+            return find_method(name)
+        except KeyError:
+            pass
     return lookup(METHODS, name, "method")
