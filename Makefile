@@ -24,7 +24,7 @@ install: $(STAMP)
 
 # The full suite (what CI runs), then the core tests without the JIT.
 test: $(STAMP)
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q --durations=25
 	$(MAKE) --no-print-directory wheel-check
 	$(MAKE) --no-print-directory test-nojit
 

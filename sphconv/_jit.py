@@ -46,12 +46,16 @@ JIT_OPTIONS = {k: v for k, v in OPTIONS.items() if k != "cache"}
 
 
 def jit(fn: Callable | None = None, *, parallel: bool = False, inline: bool = False,
-        wrappers: bool = True) -> Callable:
+        wrappers: bool = True, cache: bool = True) -> Callable:
     """Decorator: ``@jit``, ``@jit(parallel=True)``, ``@jit(inline=True)`` or
     ``@jit(wrappers=False)`` (no Python or C entry point is compiled: for a function
     that only jitted code calls, directly or through its address; Python cannot call
-    it)."""
+    it).  ``cache=False``: compile in every process, never from Numba's on-disk cache
+    (whose index checks only the decorated function's own file, not the jitted
+    functions it calls in other files)."""
     opts = dict(OPTIONS)
+    if not cache:
+        opts.pop("cache", None)
     if parallel:
         opts["parallel"] = True
     if inline:

@@ -39,7 +39,7 @@ def verify_method(name, dims, as_json):
     from .testing import check_method
 
     if os.getcwd() not in sys.path:  # "module:function" beside the user, as in a study
-        sys.path.insert(0, os.getcwd())
+        sys.path.append(os.getcwd())
     try:
         get_method(name)
         report = check_method(name, dims=dims or None)

@@ -36,6 +36,9 @@ Rules, and why
   them, unless ``on_conflict="first"``: two machines that disagree beyond round-off
   mean a bug or a different code, and silently keeping either would hide it.
   Keeping both rows is not offered: the analysis would take them for two seeds.
+  A failed row is no evidence against a finished one: a case that failed in one source
+  and finished in another keeps the finished row, whatever the order, and is no
+  conflict.
 * The sources must be of one study (the manifest's ``study``) unless
   ``allow_different_studies``; even then a scene name shared by two sources must have
   the same definition (title, figures, claims), since plot and check apply one
@@ -44,7 +47,8 @@ Rules, and why
   of a merged folder compares times of different machines (the ``host`` column says
   which); merge one machine's folders where run time is the question.
 * ``out`` must not exist or be empty, unless ``force``: then the files above are
-  replaced (each atomically, the manifest last) and nothing else in it is deleted.
+  replaced (each atomically, the manifest last) and nothing else in it is deleted;
+  the lines of its old cache whose cases the merge does not write are kept.
   ``out`` can never be one of the sources.  The run lock of ``out`` is held while
   writing, so a merge and a run never write one folder at once.
 """
@@ -155,6 +159,15 @@ def _union(tables, names, rtol, atol, on_conflict, skip=()):
                 kept[name] += 1
                 continue
             dups += 1
+            failed = (str(first[key].get("status")) == "failed", str(row.get("status")) == "failed")
+            if failed[0] and not failed[1]:  # finished work replaces a failed attempt
+                i = rows.index(first[key])
+                kept[origins[i]] -= 1
+                rows[i], origins[i], first[key] = row, name, row
+                kept[name] += 1
+                continue
+            if failed[1]:  # a failed attempt never replaces or contradicts a finished row
+                continue
             cols = _disagree(first[key], row, rtol, atol, skip)
             if cols:
                 conflicts.append({"scene": row["scene"], "case_id": row["case_id"],
@@ -204,6 +217,25 @@ def _cache_text(df) -> str:
     return "".join(lines)
 
 
+def _kept_cache_lines(path: Path, text: str) -> str:
+    """The lines of an existing cache (``--force`` into a used folder) whose case is not
+    in ``text``: finished work of OUT that the merge does not replace is kept."""
+    try:
+        old = path.read_text().splitlines(keepends=True)
+    except (FileNotFoundError, UnicodeDecodeError):
+        return ""
+    new = {json.loads(line)["key"] for line in text.splitlines() if line.strip()}
+    kept = []
+    for line in old:
+        try:
+            key = json.loads(line)["key"]
+        except (ValueError, KeyError, TypeError):
+            continue  # a damaged line: the reader would skip it too
+        if key not in new:
+            kept.append(line if line.endswith("\n") else line + "\n")
+    return "".join(kept)
+
+
 def _manifest(df, scenes, manifests, names, kept, decided) -> dict:
     from .machine import sphconv_version
     from .store import tables_sha
@@ -246,6 +278,7 @@ def _write(out: Path, df, manifest: dict, particles: list):
                          lambda p, src=src: shutil.copyfile(src, p), _REMEDY)
         make_dirs(out / "cache", _REMEDY)
         text = _cache_text(df)
+        text += _kept_cache_lines(out / "cache" / "cases.jsonl", text)
         atomic_write_text(out / "cache" / "cases.jsonl", text, _REMEDY)
         write_table(df, out, "cases", _REMEDY)
         atomic_write_text(out / "manifest.json", json.dumps(manifest, indent=2, default=str),

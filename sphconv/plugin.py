@@ -59,7 +59,10 @@ methods: calibrated repeats after a warm-up call, which is where Numba compiles.
 Building blocks for Numba
 -------------------------
 ``jit`` (sphconv's ``numba.njit``: cache on, fastmath off; ``jit(parallel=True)`` for a
-``numba.prange`` loop over particles) and the small dense solvers of
+``numba.prange`` loop over particles; ``jit(cache=False)`` for a function that calls
+jitted functions of another file: Numba's on-disk cache checks only the decorated
+function's own file, so after editing such a callee it could load stale machine code)
+and the small dense solvers of
 ``sphconv.methods.small``, usable inside jitted code on flat row-major arrays: ``lu``,
 ``lu_solve`` (partial pivoting), ``cholesky``, ``chol_solve``, ``norm1``,
 ``inverse_norm1_lu``, ``inverse_norm1_chol`` (so ``cond = norm1(A) * inverse_norm1_lu``

@@ -66,9 +66,11 @@ def pair_list_bytes(n: int, d: int, support: float) -> int:
 
 
 @jit(parallel=True)
-def _fill(x, vol, h, sid, qscale, norm, radius, start, shape, offsets, jo, so, wo, go):
+def _fill(x, vol, h, sid, qscale, norm, radius, start, shape, offsets, jo, so, wo, go,
+          short):
     """Fill the pairs of every particle from ``gather``, one chunk of cells per ``prange``
-    iteration (its scratch as in ``sweep_cells``)."""
+    iteration (its scratch as in ``sweep_cells``); ``short[i] = 1`` where the members
+    found do not fill particle i's slots exactly (the count and the gather disagreed)."""
     d = len(shape)
     bounds = chunk_bounds(start, int64(CELL_CHUNK))
     hd = 1.0
@@ -106,6 +108,7 @@ def _fill(x, vol, h, sid, qscale, norm, radius, start, shape, offsets, jo, so, w
                             so[k, a] = S[a * cap + t]
                             go[k, a] = B[a * cap + t]
                         k += 1
+                short[i] = 0 if k == end and n_in == end - offsets[i] else 1
 
 
 def build_pairs(prepared) -> Pairs:
@@ -121,6 +124,12 @@ def build_pairs(prepared) -> Pairs:
     w = np.empty(p)
     gw = np.empty((p, d))
     if n:
+        short = np.zeros(n, dtype=np.int8)
         _fill(prepared.x, prepared.volume, prepared.h, prepared.kernel.sid, prepared.qscale,
-              prepared.norm, prepared.radius, cl.start, cl.shape, start, j, s, w, gw)
+              prepared.norm, prepared.radius, cl.start, cl.shape, start, j, s, w, gw, short)
+        if short.any():  # the cell list's count and the gather's rule must agree
+            i = int(np.argmax(short))
+            raise RuntimeError(f"pair map: particle {i} (cell order) has another number of "
+                               f"neighbours in the gather than in the cell list's count "
+                               f"({int(counts[i])}); a bug in sphconv, please report it")
     return Pairs(start, j, s, w, gw)

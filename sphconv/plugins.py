@@ -41,11 +41,13 @@ def is_spec(name) -> bool:
 
 
 def add_study_folder(path) -> None:
-    """Put the folder of the study file ``path`` first on ``sys.path`` (once), so that a
-    plugin module beside the study imports.  Worker processes inherit ``sys.path``."""
+    """Put the folder of the study file ``path`` at the end of ``sys.path`` (once), so
+    that a plugin module beside the study imports; at the end, so that a file beside
+    the study never shadows an installed package (a ``pandas.py`` there stays a
+    stranger).  Worker processes on this machine inherit ``sys.path``."""
     folder = str(Path(path).resolve().parent)
     if folder not in sys.path:
-        sys.path.insert(0, folder)
+        sys.path.append(folder)
 
 
 def load_object(spec: str, what: str):
@@ -144,9 +146,11 @@ def source_fingerprint(spec: str) -> str:
     return h.hexdigest()[:16]
 
 
+@functools.cache
 def plugin_fingerprint(name: str, group: str = METHOD_GROUP) -> str:
     """:func:`source_fingerprint` of a user's ``name``: a spec, or an entry point of
-    ``group`` (its value is the spec; the distribution's version joins the hash)."""
+    ``group`` (its value is the spec; the distribution's version joins the hash).  Once
+    per process, as :func:`source_fingerprint` (``Case.key`` asks for it per case)."""
     if is_spec(name):
         return source_fingerprint(name)
     _, value = load_entry_point(name, group)

@@ -26,15 +26,22 @@ __all__ = ["parse_particles_filter", "matches", "select_particles", "refuse_shri
 
 
 def _name_choices() -> dict:
-    """Case column -> the registry its value must be a name of."""
+    """Case column -> the names its value may take: the registries', the installed
+    plugins' and the file layout (a user's ``"module:function"`` passes :func:`_value`
+    by its form)."""
     from .fields import FIELDS
     from .kernels import KERNELS
     from .methods import METHODS
+    from .particle_files import FILE_LAYOUT
     from .particles import LAYOUTS
+    from .particles_nd import LAYOUTS_ND
+    from .plugins import entry_point_names
     from .policy import POLICIES
 
-    return {"method": METHODS, "kernel": KERNELS, "function_name": FIELDS, "layout": LAYOUTS,
-            "volumes": ("uniform", "voronoi"), "singular": POLICIES}
+    return {"method": [*METHODS, *entry_point_names()], "kernel": KERNELS,
+            "function_name": FIELDS, "layout": [*dict.fromkeys([*LAYOUTS, *LAYOUTS_ND]),
+                                                FILE_LAYOUT],
+            "volumes": ("uniform", "voronoi", "shepard", "file"), "singular": POLICIES}
 
 
 def _layout_params() -> dict:
@@ -56,6 +63,10 @@ def _value(key: str, value: str, dtype: str | None, param) -> str:
     if not value:
         raise UserError(f"{where}: the value is empty")
     if names is not None:
+        from .plugins import is_spec
+
+        if key in ("method", "function_name") and is_spec(value):
+            return value  # a user's method or function
         if value not in names:
             raise UserError(f"--particles: {unknown_name(key, value, names)}")
         return value

@@ -27,8 +27,9 @@ on :data:`N_CHECK` points of the scene's domain (fixed pseudo-random points of i
 compared with a central finite difference of step ``h_k = STEP * L_k`` (``L_k`` the
 domain's length on axis k).  A component is refused when
 
-    |grad_k - (f(x + h_k e_k) - f(x - h_k e_k)) / (2 h_k)|  >  RTOL * scale,
-    scale = max(max |grad|, max |difference|, (max f - min f) / min_k L_k)
+    |grad_k - (f(x + h_k e_k) - f(x - h_k e_k)) / (2 h_k)|  >  RTOL * scale_k,
+    scale_k = max(max |grad_k|, max |difference_k|, COMPONENT_FLOOR * overall),
+    overall = max(max |grad|, max |difference|, (max f - min f) / min_k L_k)
 
 plus ``NOISE eps max|f| / h_k`` (the difference's round-off, allowing the function
 :data:`NOISE` = 1000 ulps of rounding of its own); the message names the component, the
@@ -37,7 +38,10 @@ error ``h_k^2 |f"'| / 6 = 1.7e-11 L_k^2 |f"'|`` is far below ``RTOL = 1e-4`` of 
 scale for any function that varies on lengths above about 1/2000 of the domain (for
 ``sin(k x)`` it reaches 1e-4 of the scale only at ``k L = 2400``), and an exact gradient
 passes with round-off to spare, while a wrong derivative (a missing term, a factor, a
-sign) is wrong by a sizeable part of the scale.  A large offset (``f = 1e8 + x``) makes
+sign) is wrong by a sizeable part of the scale.  Each component has its own scale, so a
+wrong small component is not hidden by a large other one (``f = 1e5 x + y`` returning
+``df/dy = 0`` is refused); ``COMPONENT_FLOOR = 1e-3`` of the whole gradient's scale keeps
+a component that is zero everywhere from being judged on round-off alone.  A large offset (``f = 1e8 + x``) makes
 the round-off term large and the check correspondingly weak.  A function much rougher than that, or not
 differentiable at a check point, fails the check: say so in a smoother test function.
 
@@ -65,6 +69,8 @@ STEP = 1e-5
 RTOL = 1e-4
 #: Round-off allowance of the difference, in ulps of max |f| (a function's own rounding).
 NOISE = 1000
+#: The smallest scale of one component, as a fraction of the whole gradient's.
+COMPONENT_FLOOR = 1e-3
 _EPS = float(np.finfo(np.float64).eps)
 _DIMS = (1, 2, 3)
 
@@ -196,9 +202,13 @@ def check_function(spec: str | Callable, dim: int, lo: float | Sequence[float],
     fd = np.stack([(f[N_CHECK * (1 + 2 * k): N_CHECK * (2 + 2 * k)]
                     - f[N_CHECK * (2 + 2 * k): N_CHECK * (3 + 2 * k)]) / (2.0 * steps[k])
                    for k in range(dim)], axis=1)
-    scale = max(float(np.max(np.abs(g0))), float(np.max(np.abs(fd))),
-                float(np.ptp(f)) / float(np.min(hi - lo)), np.finfo(float).tiny)
+    overall = max(float(np.max(np.abs(g0))), float(np.max(np.abs(fd))),
+                  float(np.ptp(f)) / float(np.min(hi - lo)), np.finfo(float).tiny)
     for k in range(dim):
+        # each component on its own scale (a small one is not hidden by a large other),
+        # never below COMPONENT_FLOOR of the whole gradient's
+        scale = max(float(np.max(np.abs(g0[:, k]))), float(np.max(np.abs(fd[:, k]))),
+                    COMPONENT_FLOOR * overall)
         tol = RTOL * scale + NOISE * _EPS * float(np.max(np.abs(f))) / steps[k]
         err = np.abs(g0[:, k] - fd[:, k])
         i = int(np.argmax(err))

@@ -377,6 +377,35 @@ def test_merge_refuses_disagreeing_duplicates(runs):
     assert [c["columns"] for c in conflicts] == [["rmse"]]
 
 
+def test_a_finished_row_replaces_a_failed_one_and_force_keeps_other_cached_work(runs):
+    """The same case failed on one machine and finished on another: the merge keeps the
+    finished row whichever source comes first, and calls it no conflict; a --force merge
+    into a used folder keeps that folder's cache lines of other cases."""
+    def fail_one(df):
+        i = _row(df, "sph", 0.05)
+        df.loc[i, "status"] = "failed"
+        df.loc[i, "rmse"] = float("nan")
+
+    failed = _edit(runs["A2"], runs["dir"] / "failed-one", fail_one)
+    a = pd.read_parquet(runs["A"] / "cases.parquet")
+    want = a.loc[_row(a, "sph", 0.05), "rmse"]
+    for order in ((failed, runs["A"]), (runs["A"], failed)):
+        out = runs["dir"] / f"m-failed-{order[0].name}"
+        res = _cli("merge", out, *order)
+        assert res.exit_code == 0, res.output
+        got = pd.read_parquet(out / "cases.parquet")
+        row = got.loc[_row(got, "sph", 0.05)]
+        assert row["status"] != "failed" and row["rmse"] == want
+        assert json.loads((out / "manifest.json").read_text())["merged"]["conflicts"] == []
+    used = runs["dir"] / "m-failed-failed-one"
+    extra = '{"key": "not-a-merged-case", "row": {}, "sha": ""}\n'
+    with open(used / "cache" / "cases.jsonl", "a") as fh:
+        fh.write(extra)
+    res = _cli("merge", used, runs["A"], runs["B"], "--force")
+    assert res.exit_code == 0, res.output
+    assert extra in (used / "cache" / "cases.jsonl").read_text()
+
+
 @slow
 def test_merge_guards(runs, tmp_path):
     """A non-empty OUT needs --force (and keeps its other files), OUT is never a

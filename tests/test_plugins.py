@@ -21,7 +21,7 @@ from sphconv.cli import main
 from sphconv.config import parse_study
 from sphconv.errors import ConfigError
 from sphconv.plugin_pairs import build_pairs
-from sphconv.plugins import entry_point_names, is_spec, source_fingerprint
+from sphconv.plugins import entry_point_names, is_spec, plugin_fingerprint, source_fingerprint
 from sphconv.testing import check_method
 
 SPH_DIFF = '''
@@ -49,6 +49,16 @@ def bad_flag(ctx):
 def leaky(ctx):
     numpy_sph_diff(ctx)
     ctx.flag[0] = sp.FLAG_SINGULAR          # flagged, but leaves its finite value
+
+@sp.method(degree=3, needs="one")
+def inflated(ctx):                          # sph_diff, reporting a huge cond
+    numpy_sph_diff(ctx)
+    ctx.cond[:] = 0.9 * ctx.cond_limit
+
+@sp.method(degree=0, needs="basis", order=2)
+def few_liar(ctx):                          # needs C(2 + d, d), flags only when alone
+    numpy_sph_diff(ctx)
+    ctx.flag[ctx.pairs.counts < 2] = sp.FLAG_FEW
 
 def not_a_method(ctx):
     pass
@@ -83,7 +93,8 @@ def test_pairs_equal_a_brute_force_neighbour_search(d):
         assert sorted(got.tolist()) == want
         assert len(set(got.tolist())) == len(got)
     s = (xs[np.repeat(np.arange(prep.n), p.counts)] - xs[p.j]) / h
-    assert np.allclose(p.s, s, rtol=1e-15, atol=1e-15)  # one rounding of a division
+    # the gather multiplies by 1/h, this divides by h: one rounding apart (|s| <= 2)
+    assert np.allclose(p.s, s, rtol=1e-15, atol=1e-15)
     # the SPH gradient and interpolant from the pairs equal the built-in sph and the
     # kernel sums, to round-off (sums in another order)
     f = np.sin(3.0 * xs[:, 0])
@@ -153,6 +164,7 @@ def _new_process(module):
 
     sys.modules.pop(module, None)
     source_fingerprint.cache_clear()
+    plugin_fingerprint.cache_clear()
     find_method.cache_clear()
 
 
@@ -185,6 +197,7 @@ def test_changing_a_plugin_recomputes_its_cases_and_nothing_else(tmp_path):
     mine = first[first.method != "sph_diff"]
     assert len(mine) == 2 and (mine.repeats >= 2).all() and (mine.time_s > 0).all()
     ref = first[first.method == "sph_diff"].set_index("dx")
+    # the same formula summed in another order: round-off relative to an rmse of ~0.1
     assert np.allclose(mine.set_index("dx").rmse, ref.rmse, rtol=1e-12)
     again = _run(cfg, out)  # nothing changed: the same case ids, from the cache
     assert sorted(again.case_id) == sorted(first.case_id)
@@ -216,9 +229,28 @@ def test_verify_names_the_particle_where_a_declared_degree_fails(usermod):
     # degree 1 with needs "linear" but the method never flags: the starved check fails too
     assert any(f.check == "starved" for f in report.failures)
     raw = check_method(f"{usermod}:leaky", dims=(1,))
-    # its flagged particle keeps a finite value (raw) and, needing one neighbour, it must
-    # not flag at all (starved); its constants are still exact
-    assert [f.check for f in raw.failures] == ["starved", "raw outputs"]
+    # it flags a particle of a healthy layout (nodes and jittered) and leaves a finite
+    # value there (raw); its constants are still exact
+    assert [f.check for f in raw.failures] == ["healthy flags", "healthy flags", "raw outputs"]
+    # a huge cond does not widen the bound past COND_CAP: the liar still fails
+    inflated = check_method(f"{usermod}:inflated", dims=(1,))
+    assert [f.check for f in inflated.failures] == ["reproduction", "reproduction"]
+    # a basis method that flags too_few_neighbours only when a particle is alone
+    few = check_method(f"{usermod}:few_liar", dims=(2,))
+    assert {"starved"} <= {f.check for f in few.failures}
+
+
+VERIFIED = ["sph", "sph_diff", "kgc", "cgck", "rk1", "rk2", "rk2_solve", "rk3", "rk4",
+            "rk1_ig", "rk2_ig"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("method", VERIFIED)
+def test_the_builtin_methods_pass_their_own_verification(method):
+    # what the README says: every built-in method passes (rk4: the finer 3D lattice;
+    # rk5 and rk6 pass too, in 10 s more)
+    report = check_method(method)
+    assert report.ok, report.text()
 
 
 def test_the_example_plugin_is_installed_and_listed():
@@ -233,15 +265,19 @@ def test_cspm_is_kgc_in_1d_and_not_in_2d():
     x, vol = sphconv.make_particles("nodes", 0.0, 2.0, 0.05)
     f = (x - 1.0) ** 2
     a, b = (sphconv.gradient(m, x, vol, f, 0.065).grad for m in ("cspm", "kgc"))
+    # one formula, summed in another order: round-off of |grad| ~ 2 over ~5 terms
     assert np.allclose(a, b, rtol=1e-12, atol=1e-13)
     x2, vol2 = sphconv.make_particles("nodes", 0.0, 2.0, 0.1, dim=2)
     f2 = (x2[:, 0] - 1.0) ** 2 + (x2[:, 1] - 1.0) ** 2 + (x2[:, 0] - 1.0) * (x2[:, 1] - 1.0)
     a2, b2 = (sphconv.gradient(m, x2, vol2, f2, 0.13).grad for m in ("cspm", "kgc"))
     inside = ((x2 > 0.3) & (x2 < 1.7)).all(axis=1)
+    # inside both are exact on the quadratic: round-off of |grad| ~ 3
     assert np.allclose(a2[inside], b2[inside], atol=1e-12)
     corner = (x2 < 0.05).all(axis=1)
+    # at the corner CSPM's error is O(dx) = O(0.1): far above round-off
     assert np.abs(a2[corner] - b2[corner]).max() > 1e-3
     n = sphconv.gradient("cspm_numpy", x2, vol2, f2, 0.13).grad
+    # NumPy's reduceat and Numba's loop sum the same terms in other orders
     assert np.allclose(n, a2, rtol=1e-12, atol=1e-13)
 
 
@@ -249,7 +285,9 @@ def test_cspm_is_kgc_in_1d_and_not_in_2d():
 def test_verify_method_passes_the_example_plugin_in_every_dimension():
     r = CliRunner().invoke(main, ["verify-method", "cspm"])
     assert r.exit_code == 0, r.output
-    assert r.output.count("PASS") >= 24 and "FAIL" not in r.output
+    # 3 dims x (2 reproduction + 2 healthy + 2 flag rules + shapes + 3 starved +
+    # determinism + raw): 36 findings, all PASS
+    assert r.output.count("PASS") == 36 and "FAIL" not in r.output
 
 
 def test_verify_method_exits_1_on_a_failing_method_and_2_on_a_bad_name(usermod):
@@ -270,3 +308,44 @@ def test_the_plugin_contract_is_in_the_docs():
     doc = Path(sphconv.plugin.__file__).read_text()
     for word in ("degree", "needs", "FLAG_FEW", "NaN", "cell order", "pairs", "Timing"):
         assert word in doc
+
+
+@pytest.mark.slow
+def test_worker_processes_find_a_method_beside_the_study(tmp_path):
+    # workers in other processes import the "module:function" themselves
+    name = "plug_workers_mod"
+    (tmp_path / f"{name}.py").write_text(SPH_DIFF)
+    cfg = tmp_path / "study.toml"
+    cfg.write_text(textwrap.dedent(f'''
+        [study]
+        name = "workers"
+        [[scenes]]
+        name = "s"
+        domain = [0.0, 1.0]
+        functions = [{{ name = "power", p = 2 }}]
+        methods = ["sph_diff", "{name}:numpy_sph_diff"]
+        eta = [1.5]
+        dx = [0.1, 0.05]
+        timing = {{ budget_s = 0.001, min_repeats = 2, max_repeats = 3 }}
+        '''))
+    r = CliRunner().invoke(main, ["run", str(cfg), "--out", str(tmp_path / "o"), "-q",
+                                  "--executor", "processes", "--jobs", "2"],
+                           catch_exceptions=False)
+    assert r.exit_code == 0, r.output
+    df = sphconv.store.read_cases(tmp_path / "o")
+    assert (df.status != "failed").all(), df.message.tolist()
+    mine = df[df.method != "sph_diff"].set_index("dx").rmse.sort_index()
+    ref = df[df.method == "sph_diff"].set_index("dx").rmse.sort_index()
+    # the same formula summed in another order (as in the in-process test)
+    assert np.allclose(mine, ref, rtol=1e-12)
+
+
+def test_particles_filter_takes_user_names_and_the_file_layout():
+    from sphconv.errors import UserError
+    from sphconv.run_options import parse_particles_filter
+
+    for text in ("method=mymod:my_method", "method=cspm", "function_name=mymod:wave",
+                 "layout=file", "layout=ball", "volumes=shepard"):
+        assert parse_particles_filter(text)
+    with pytest.raises(UserError, match="did you mean"):
+        parse_particles_filter("method=cspn")

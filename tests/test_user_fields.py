@@ -48,6 +48,15 @@ def nan_f(x):
 
 def raises(x):
     raise RuntimeError("boom")
+
+def steep_x(x):
+    # d/dy is 1, returned as 0: hidden under d/dx = 1e5 on one shared scale
+    return 1e5 * x[:, 0] + x[:, 1], np.stack([np.full(len(x), 1e5), 0.0 * x[:, 1]], axis=1)
+
+SHIFT = 0.0
+
+def shifted(x):
+    return (x - SHIFT) ** 2, 2.0 * (x - SHIFT)
 '''
 
 
@@ -186,3 +195,49 @@ def test_2d_study_with_a_user_function(mod, tmp_path):
     row = pd.read_csv(out / "cases.csv").iloc[0]
     assert (row["function"], row["n_particles"], row["status"]) == ("bump", 121, "ok")
     assert 0 < row["rmse"] < 0.1  # a first-order error of a gradient of size ~0.9
+
+
+def test_each_component_is_checked_on_its_own_scale(mod):
+    with pytest.raises(ValueError, match="component 1"):
+        check_function(f"{mod}:steep_x", 2, [0.0, 0.0], [1.0, 1.0])
+
+
+@pytest.mark.slow
+def test_editing_a_user_function_recomputes_its_cases(tmp_path):
+    import sys
+
+    from sphconv.plugin_run import find_method
+    from sphconv.plugins import plugin_fingerprint, source_fingerprint
+    from sphconv.store import read_cases
+
+    name = "ufields_edit_recompute"
+    (tmp_path / f"{name}.py").write_text(FUNCS)  # beside the study file
+    cfg = tmp_path / "s.toml"
+    cfg.write_text(textwrap.dedent(f"""
+        [study]
+        name = "edit"
+        [[scenes]]
+        name = "s"
+        domain = [0.0, 1.0]
+        functions = ["{name}:shifted", {{ name = "power", p = 2 }}]
+        methods = ["kgc"]
+        eta = [1.5]
+        dx = [0.1]
+        timing = {{ budget_s = 0.001, min_repeats = 2, max_repeats = 3 }}
+        """))
+
+    def run():
+        r = CliRunner().invoke(main, ["run", str(cfg), "--out", str(tmp_path / "o"), "-q"],
+                               catch_exceptions=False)
+        assert r.exit_code == 0, r.output
+        return read_cases(tmp_path / "o").set_index("function_name")
+
+    first = run()
+    (tmp_path / f"{name}.py").write_text(FUNCS.replace("SHIFT = 0.0", "SHIFT = 0.25"))
+    for cache in (source_fingerprint, plugin_fingerprint, find_method):  # a new process
+        cache.cache_clear()
+    sys.modules.pop(name, None)
+    second = run()
+    spec = f"{name}:shifted"
+    assert second.loc[spec, "case_id"] != first.loc[spec, "case_id"]
+    assert second.loc["power", "case_id"] == first.loc["power", "case_id"]
