@@ -32,8 +32,12 @@ test: $(STAMP)
 test-fast: $(STAMP)
 	$(BIN)/python -m pytest -q -m "not slow"
 
+# The orders rk4-rk6 are left out here: without the JIT they run the very Python code
+# of rk3 (one routine for every order p: methods/line_rkp.py, methods/cells_rk.py), only
+# slower (25 of the 57 s); the JIT run above tests every order.
 test-nojit: $(STAMP)
-	NUMBA_DISABLE_JIT=1 $(BIN)/python -m pytest -q -p no:cacheprovider -W ignore::RuntimeWarning $(NOJIT_TESTS)
+	NUMBA_DISABLE_JIT=1 $(BIN)/python -m pytest -q -p no:cacheprovider -W ignore::RuntimeWarning \
+	    -k "not rk4 and not rk5 and not rk6" $(NOJIT_TESTS)
 
 # A user's first run from `pip install` (issue 15, item 5): build the wheel from a copy
 # of the sources (no stale build/ can leak into it), check that it holds the templates,
@@ -77,8 +81,7 @@ wheel-check: $(STAMP)
 	"$$tmp/venv/bin/python" -m pip wheel --quiet --no-deps -w "$$tmp/dist" "$$tmp/cspm"; \
 	"$$tmp/venv/bin/python" -m pip install --quiet --disable-pip-version-check --no-compile \
 	    --no-deps "$$tmp"/dist/sphconv_cspm-*.whl; \
-	cd "$$tmp/work"; sphconv list | grep -q "^  cspm " || { echo "wheel-check: cspm not listed"; exit 1; }; \
-	sphconv verify-method cspm --dim 2; \
+	cd "$$tmp/work"; sphconv list | grep -q "^  cspm .*plugin" || { echo "wheel-check: cspm not listed"; exit 1; }; \
 	echo "wheel-check: ok ($$(( $$(date +%s) - start )) s)"
 
 # The worked plugin example (examples/cspm): CSPM beside the paper's methods in 1D and

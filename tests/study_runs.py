@@ -23,7 +23,7 @@ from sphconv.cli import main
 #: stress's 3 cover every scene's breakdown at the coarse end; paper2d's 4 of 8 (N up to
 #: 6,561) and paper3d's 2 of 5 (N up to 1,331) give the claims that hold there in
 #: seconds; stress_nd's coarsest its breakdowns.
-#: cspm (the plugin example, examples/cspm/study.toml) keeps 3 of its 5 or 6 levels.
+#: cspm (the plugin example, examples/cspm/study.toml) keeps 3 of its 5 or 6 levels (over 100 cases).
 REDUCED = {"paper": 6, "stress": 3, "paper2d": 4, "paper3d": 2, "stress_nd": 1, "cspm": 3}
 #: Study files not in configs/.
 CONFIGS = {"cspm": "examples/cspm/study.toml"}

@@ -140,7 +140,7 @@ def test_a_failed_case_is_recorded_and_the_run_goes_on(tmp_path, monkeypatch):
 @pytest.mark.slow  # kills a whole run mid-way (seconds)
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL])
 def test_killed_run_resumes_with_every_case_once(tmp_path, sig):
-    cfg = slow_smoke_config(tmp_path, 0.15)  # each case ~0.15 s: the kill lands mid-study
+    cfg = slow_smoke_config(tmp_path, 0.06)  # each case ~0.06 s: the kill lands mid-study
     out = tmp_path / "k"
     cache = out / "cache" / "cases.jsonl"
     exe = [sys.executable, "-m", "sphconv.cli", "run", str(cfg), "--out", str(out), "-q"]
