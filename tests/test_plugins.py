@@ -168,6 +168,26 @@ def _new_process(module):
     find_method.cache_clear()
 
 
+def _plugin_study(tmp_path, name):
+    """A study of sph_diff and ``name``:numpy_sph_diff (the module written beside it) on
+    two dx levels; returns its path."""
+    (tmp_path / f"{name}.py").write_text(SPH_DIFF)  # found beside the study file
+    cfg = tmp_path / "study.toml"
+    cfg.write_text(textwrap.dedent(f'''
+        [study]
+        name = "plugin"
+        [[scenes]]
+        name = "s"
+        domain = [0.0, 1.0]
+        functions = [{{ name = "power", p = 2 }}]
+        methods = ["sph_diff", "{name}:numpy_sph_diff"]
+        eta = [1.5]
+        dx = [0.1, 0.05]
+        timing = {{ budget_s = 0.001, min_repeats = 2, max_repeats = 3 }}
+        '''))
+    return cfg
+
+
 def _run(cfg, out):
     r = CliRunner().invoke(main, ["run", str(cfg), "--out", str(out), "-q"],
                            catch_exceptions=False)
@@ -178,20 +198,7 @@ def _run(cfg, out):
 @pytest.mark.slow
 def test_changing_a_plugin_recomputes_its_cases_and_nothing_else(tmp_path):
     name = "plug_recompute_mod"
-    (tmp_path / f"{name}.py").write_text(SPH_DIFF)  # found beside the study file
-    cfg = tmp_path / "study.toml"
-    cfg.write_text(textwrap.dedent(f'''
-        [study]
-        name = "recompute"
-        [[scenes]]
-        name = "s"
-        domain = [0.0, 1.0]
-        functions = [{{ name = "power", p = 2 }}]
-        methods = ["sph_diff", "{name}:numpy_sph_diff"]
-        eta = [1.5]
-        dx = [0.1, 0.05]
-        timing = {{ budget_s = 0.001, min_repeats = 2, max_repeats = 3 }}
-        '''))
+    cfg = _plugin_study(tmp_path, name)
     out = tmp_path / "out"
     first = _run(cfg, out)
     mine = first[first.method != "sph_diff"]
@@ -314,20 +321,7 @@ def test_the_plugin_contract_is_in_the_docs():
 def test_worker_processes_find_a_method_beside_the_study(tmp_path):
     # workers in other processes import the "module:function" themselves
     name = "plug_workers_mod"
-    (tmp_path / f"{name}.py").write_text(SPH_DIFF)
-    cfg = tmp_path / "study.toml"
-    cfg.write_text(textwrap.dedent(f'''
-        [study]
-        name = "workers"
-        [[scenes]]
-        name = "s"
-        domain = [0.0, 1.0]
-        functions = [{{ name = "power", p = 2 }}]
-        methods = ["sph_diff", "{name}:numpy_sph_diff"]
-        eta = [1.5]
-        dx = [0.1, 0.05]
-        timing = {{ budget_s = 0.001, min_repeats = 2, max_repeats = 3 }}
-        '''))
+    cfg = _plugin_study(tmp_path, name)
     r = CliRunner().invoke(main, ["run", str(cfg), "--out", str(tmp_path / "o"), "-q",
                                   "--executor", "processes", "--jobs", "2"],
                            catch_exceptions=False)
@@ -349,3 +343,16 @@ def test_particles_filter_takes_user_names_and_the_file_layout():
         assert parse_particles_filter(text)
     with pytest.raises(UserError, match="did you mean"):
         parse_particles_filter("method=cspn")
+
+
+def test_verify_method_json_document():
+    import json
+
+    r = CliRunner().invoke(main, ["verify-method", "kgc", "--dim", "1", "--json"])
+    assert r.exit_code == 0, r.output
+    doc = json.loads(r.stdout)
+    assert doc["method"] == "kgc" and doc["ok"] is True
+    assert {f["check"] for f in doc["findings"]} >= {"reproduction", "healthy flags",
+                                                     "flag rules", "shapes", "starved",
+                                                     "determinism"}
+    assert all(set(f) == {"check", "where", "ok", "detail", "skipped"} for f in doc["findings"])
