@@ -148,12 +148,14 @@ def _union(tables, names, rtol, atol, on_conflict, skip=()):
     """``(rows, the source each came from, kept per source, duplicates, conflicts)``:
     the first row of each case."""
     first, rows, origins, kept, dups, conflicts = {}, [], [], {}, 0, []
+    pos = {}  # case -> its index in rows
     for df, name in zip(tables, names):
         kept[name] = 0
         for row in df.to_dict("records"):
             key = tuple(repr(row[c]) for c in IDENTITY_COLUMNS)
             if key not in first:
                 first[key] = row
+                pos[key] = len(rows)
                 rows.append(row)
                 origins.append(name)
                 kept[name] += 1
@@ -161,7 +163,7 @@ def _union(tables, names, rtol, atol, on_conflict, skip=()):
             dups += 1
             failed = (str(first[key].get("status")) == "failed", str(row.get("status")) == "failed")
             if failed[0] and not failed[1]:  # finished work replaces a failed attempt
-                i = rows.index(first[key])
+                i = pos[key]
                 kept[origins[i]] -= 1
                 rows[i], origins[i], first[key] = row, name, row
                 kept[name] += 1
@@ -218,20 +220,28 @@ def _cache_text(df) -> str:
 
 
 def _kept_cache_lines(path: Path, text: str) -> str:
-    """The lines of an existing cache (``--force`` into a used folder) whose case is not
-    in ``text``: finished work of OUT that the merge does not replace is kept."""
+    """The lines of an existing cache (``--force`` into a used folder) to keep after
+    ``text``: those of cases ``text`` does not hold, and the finished lines of cases it
+    holds as failed (the cache reads the last line of a key, so finished work of OUT is
+    never replaced by a failed attempt)."""
     try:
         old = path.read_text().splitlines(keepends=True)
     except (FileNotFoundError, UnicodeDecodeError):
         return ""
-    new = {json.loads(line)["key"] for line in text.splitlines() if line.strip()}
+    new = {}
+    for line in text.splitlines():
+        if line.strip():
+            rec = json.loads(line)
+            new[rec["key"]] = str(rec["row"].get("status")) == "failed"
     kept = []
     for line in old:
         try:
-            key = json.loads(line)["key"]
-        except (ValueError, KeyError, TypeError):
+            rec = json.loads(line)
+            key, finished = rec["key"], str(rec["row"].get("status")) != "failed"
+        except (ValueError, KeyError, TypeError, AttributeError):
             continue  # a damaged line: the reader would skip it too
-        if key not in new:
+        # a case the merge does not write, or one it writes failed that OUT had finished
+        if key not in new or (new[key] and finished):
             kept.append(line if line.endswith("\n") else line + "\n")
     return "".join(kept)
 

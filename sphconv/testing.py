@@ -13,7 +13,7 @@ claims (or those asked for), ``check_method`` checks:
    particle, on a lattice (``nodes``) and on jittered particles, both boundaries
    included, within the round-off bound
    ``tol_i = ROUNDOFF * n_i * min(max(1, cond_i), COND_CAP) * eps * (max|f| / h + max|grad f|)``
-   (the contract's ``n_i cond_i eps``; the built-in methods stay below 1% of it, while a
+   (the contract's ``n_i cond_i eps``; the built-in methods stay below 4% of it, while a
    method off by one degree errs by O(h^k) times the field's scale, ten or more orders
    above it; ``COND_CAP`` keeps a method from widening its own tolerance by reporting a
    huge ``cond``);
@@ -21,13 +21,14 @@ claims (or those asked for), ``check_method`` checks:
    neighbours the method needs: :func:`_eta_for`, :func:`_spacing`);
 3. **flag rules**, on every evaluation: ``too_few_neighbours`` exactly where a particle has
    fewer neighbours than the method's minimum, ``ill_conditioned`` only where ``cond >
-   cond_limit``, no unflagged particle above it;
+   cond_limit``, no unflagged particle above it, and no ``overflow`` (a non-finite value
+   the method returned without flagging it, which sphconv flags);
 4. **shapes**: ``grad`` (n,) for x of shape (n,) and (n, d) otherwise, (n, m, d) for m
    fields; float64 ``grad`` and ``cond``, int8 ``flag``; m fields at once give each
    field's own result (to round-off);
 5. **starved supports**: support radii of 0.8, 1.2 and 1.5 spacings (self only, then a
-   few neighbours): flag rule 3 at every particle, NaN where flagged; a method that
-   needs one neighbour returns values;
+   few neighbours): flag rule 3 at every particle (so a method that needs one neighbour
+   returns finite values), NaN where flagged;
 6. **determinism**: one thread and all threads give the same bits (rule 8), on about
    2,000 particles (several parallel chunks);
 7. **raw outputs** (a user's method): flagged particles are NaN as the method wrote them
@@ -159,7 +160,7 @@ def _eta_for(meth, d) -> float:
 def _flag_problems(res, need, cond_limit) -> list:
     """Rule 3 of the module docstring at every particle of ``res``: the first violation
     of each kind, as text."""
-    from .statuses import FLAG_FEW, FLAG_ILLCOND, FLAG_OK
+    from .statuses import FLAG_FEW, FLAG_ILLCOND, FLAG_OK, FLAG_OVERFLOW
 
     n, fl, cond = res.n_neighbours, res.flag, res.cond
     out = []
@@ -167,7 +168,9 @@ def _flag_problems(res, need, cond_limit) -> list:
               f"too_few_neighbours must be exactly where n < {need}"),
              ((fl == FLAG_ILLCOND) & ~(cond > cond_limit),
               "ill_conditioned with cond <= cond_limit"),
-             ((fl == FLAG_OK) & (cond > cond_limit), "unflagged with cond > cond_limit"))
+             ((fl == FLAG_OK) & (cond > cond_limit), "unflagged with cond > cond_limit"),
+             # sphconv flags what a method returned non-finite without a flag of its own
+             (fl == FLAG_OVERFLOW, "non-finite values the method did not flag (overflow)"))
     for bad, what in rules:
         if bad.any():
             i = int(np.argmax(bad))
@@ -269,6 +272,7 @@ def _shapes(name, meth, d):
 
 def _starved(name, meth, d):
     from .api import DEFAULT_COND_LIMIT, gradient
+    from .statuses import FLAG_NAMES
 
     dx = _spacing(meth, d)
     x, xin, vol = _particles("nodes", d, dx)
@@ -284,10 +288,12 @@ def _starved(name, meth, d):
             probs.append("a flagged particle has a value")
         if need == 1 and not np.isfinite(g[~flagged]).all():
             probs.append("non-finite values where unflagged")
+        counts = np.bincount(res.flag.astype(np.int64), minlength=5)
+        seen = ", ".join(f"{FLAG_NAMES[k]} {int(c)}" for k, c in enumerate(counts) if c)
         out.append(Finding("starved", f"dim {d}, nodes (eta {eta:g})", not probs,
                            "; ".join(probs) or
                            f"{int((res.n_neighbours < need).sum())} of {len(x)} particles "
-                           f"below {need} neighbours, each flagged too_few_neighbours"))
+                           f"below {need} neighbours; flags: {seen}"))
     return out
 
 

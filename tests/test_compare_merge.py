@@ -406,6 +406,26 @@ def test_a_finished_row_replaces_a_failed_one_and_force_keeps_other_cached_work(
     assert extra in (used / "cache" / "cases.jsonl").read_text()
 
 
+def test_a_failed_merge_never_replaces_finished_cached_work(runs):
+    """--force into a folder whose cache finished a case that every source failed: the
+    cache's last line for that case (the one a run reads) stays the finished one."""
+    def fail_one(df):
+        i = _row(df, "sph", 0.05)
+        df.loc[i, "status"] = "failed"
+        df.loc[i, "rmse"] = float("nan")
+
+    failed = [_edit(runs[src], runs["dir"] / f"failed-{src}", fail_one) for src in ("A", "A2")]
+    out = runs["dir"] / "m-keep-finished"
+    assert _cli("merge", out, runs["A"], runs["A2"]).exit_code == 0
+    case = pd.read_parquet(runs["A"] / "cases.parquet")
+    key = case.loc[_row(case, "sph", 0.05), "case_id"]
+    res = _cli("merge", out, *failed, "--force")
+    assert res.exit_code == 0, res.output
+    lines = [json.loads(x) for x in (out / "cache" / "cases.jsonl").read_text().splitlines()]
+    last = [rec for rec in lines if rec["key"] == key][-1]
+    assert last["row"]["status"] != "failed"
+
+
 @slow
 def test_merge_guards(runs, tmp_path):
     """A non-empty OUT needs --force (and keeps its other files), OUT is never a

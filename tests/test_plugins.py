@@ -60,6 +60,10 @@ def few_liar(ctx):                          # needs C(2 + d, d), flags only when
     numpy_sph_diff(ctx)
     ctx.flag[ctx.pairs.counts < 2] = sp.FLAG_FEW
 
+@sp.method(degree=-1, needs="one")
+def silent_nan(ctx):                        # writes nothing: every gradient stays NaN
+    pass
+
 def not_a_method(ctx):
     pass
 '''
@@ -356,3 +360,11 @@ def test_verify_method_json_document():
                                                      "flag rules", "shapes", "starved",
                                                      "determinism"}
     assert all(set(f) == {"check", "where", "ok", "detail", "skipped"} for f in doc["findings"])
+
+
+def test_a_one_neighbour_method_returning_nan_fails_the_flag_rules(usermod):
+    # sphconv flags its unflagged NaN "overflow"; the check must count that, not pass it
+    report = check_method(f"{usermod}:silent_nan", dims=(1,))
+    failed = {f.check for f in report.failures}
+    assert {"starved", "flag rules"} <= failed
+    assert any("overflow" in f.detail for f in report.failures)
