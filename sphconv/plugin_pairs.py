@@ -28,7 +28,7 @@ from ._jit import jit
 from .methods.cells import CELL_CHUNK, _MAX_RUNS, chunk_bounds, chunk_scratch, gather
 from .neighbours.cells import stencil_runs
 
-__all__ = ["Pairs", "build_pairs", "PAIR_BYTES", "pair_list_bytes"]
+__all__ = ["Pairs", "build_pairs", "pair_bytes", "pair_list_bytes"]
 
 
 class Pairs(NamedTuple):
@@ -51,7 +51,7 @@ class Pairs(NamedTuple):
         return np.diff(self.start)
 
 
-def PAIR_BYTES(d: int) -> int:
+def pair_bytes(d: int) -> int:
     """Bytes per pair of a ``Pairs`` in d dimensions."""
     return 8 * (2 * d + 2)
 
@@ -59,10 +59,10 @@ def PAIR_BYTES(d: int) -> int:
 def pair_list_bytes(n: int, d: int, support: float) -> int:
     """Estimated bytes of the ``Pairs`` of ``n`` lattice particles whose support radius is
     ``support`` spacings (``kappa eta``): the ball's volume in spacings per particle
-    (2 s, pi s^2, 4/3 pi s^3), times :func:`PAIR_BYTES`, plus the start array."""
+    (2 s, pi s^2, 4/3 pi s^3), times :func:`pair_bytes`, plus the start array."""
     s = float(support)
     per = {1: 2.0 * s, 2: math.pi * s * s, 3: 4.0 / 3.0 * math.pi * s * s * s}[d]
-    return int(n) * (int(math.ceil(per)) * PAIR_BYTES(d) + 8)
+    return int(n) * (int(math.ceil(per)) * pair_bytes(d) + 8)
 
 
 @jit(parallel=True)

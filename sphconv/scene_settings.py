@@ -51,6 +51,11 @@ def functions(v, key, dim=1, box=None):
             label = params.pop("label", None)
         else:
             fail(k, f"expected a function name or table; got {item!r}")
+        if label is not None:
+            try:
+                check_label(label)
+            except ValueError as e:
+                fail(f"{k}.label", str(e))
         if is_spec(name):
             out.append(_user_function(k, name, label, params, dim, box))
             continue
@@ -60,11 +65,6 @@ def functions(v, key, dim=1, box=None):
                 check_field_param(name, p, value)
             except ValueError as e:
                 fail(f"{k}.{p}", str(e))
-        if isinstance(item, dict) and "label" in item:
-            try:
-                check_label(label)
-            except ValueError as e:
-                fail(f"{k}.label", str(e))
         try:
             spec = make_field(name, label=label, **params)
         except ValueError as e:  # parameters whose lengths disagree on the dimension
@@ -78,14 +78,10 @@ def functions(v, key, dim=1, box=None):
 
 
 def _user_function(k, name, label, params, dim, box):
-    """A user's ``"module:function"`` entry at ``k``, loaded and checked (see functions)."""
+    """A user's ``"module:function"`` entry at ``k`` (its label already checked), loaded
+    and checked (see functions)."""
     from . import user_fields
 
-    if label is not None:
-        try:
-            check_label(label)
-        except ValueError as e:
-            fail(f"{k}.label", str(e))
     try:
         spec = make_field(name, label=label, **params)
         user_fields.load(name)

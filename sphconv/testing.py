@@ -212,10 +212,11 @@ def _reproduction(name, meth, d, layout, seed):
                            f"{int(res.n_neighbours[i])} neighbours)"))
     else:
         worst = float(np.max(np.where(ok, err / tol, 0.0)))
+        finite = res.cond[np.isfinite(res.cond)]
+        max_cond = float(finite.max()) if finite.size else float("nan")
         out.append(Finding("reproduction", where, True,
                            f"degree {meth.degree} exact at {int(ok.sum())} of {len(x)} "
-                           f"particles (max error/tol {worst:.2g}, max cond "
-                           f"{float(np.nanmax(res.cond)) if np.isfinite(res.cond).any() else float('nan'):.3g})"))
+                           f"particles (max error/tol {worst:.2g}, max cond {max_cond:.3g})"))
     n_flag = int((~ok).sum())
     first = f"; first: particle {int(np.argmax(~ok))} flag {int(res.flag[np.argmax(~ok)])}"
     out.append(Finding("healthy flags", where, n_flag == 0,

@@ -56,3 +56,17 @@ def slow_smoke_config(tmp_path: Path, budget_s: float) -> Path:
     cfg.write_text(text.replace(timing, f"budget_s = {budget_s}, min_repeats = 2, "
                                         "max_repeats = 100000"))
     return cfg
+
+
+def as_in_a_new_process(module: str) -> None:
+    """What a new `sphconv run` process starts from: ``module`` not yet imported, no
+    plugin fingerprint or method computed yet (each is once per process, like the code
+    version), so that a test can edit a user's module and run again."""
+    import sys
+
+    from sphconv.plugin_run import find_method
+    from sphconv.plugins import plugin_fingerprint, source_fingerprint
+
+    sys.modules.pop(module, None)
+    for cache in (source_fingerprint, plugin_fingerprint, find_method):
+        cache.cache_clear()

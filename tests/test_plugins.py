@@ -21,8 +21,9 @@ from sphconv.cli import main
 from sphconv.config import parse_study
 from sphconv.errors import ConfigError
 from sphconv.plugin_pairs import build_pairs
-from sphconv.plugins import entry_point_names, is_spec, plugin_fingerprint, source_fingerprint
+from sphconv.plugins import entry_point_names, is_spec, source_fingerprint
 from sphconv.testing import check_method
+from study_runs import as_in_a_new_process
 
 SPH_DIFF = '''
 import numpy as np
@@ -159,19 +160,6 @@ def test_bad_names_are_refused_with_the_key(usermod, tmp_path):
         assert message in str(e.value)
 
 
-def _new_process(module):
-    """What a new `sphconv run` process starts from: the module not yet imported, its
-    fingerprint not yet computed (both are once per process, like the code version)."""
-    import sys
-
-    from sphconv.plugin_run import find_method
-
-    sys.modules.pop(module, None)
-    source_fingerprint.cache_clear()
-    plugin_fingerprint.cache_clear()
-    find_method.cache_clear()
-
-
 def _plugin_study(tmp_path, name):
     """A study of sph_diff and ``name``:numpy_sph_diff (the module written beside it) on
     two dx levels; returns its path."""
@@ -213,7 +201,7 @@ def test_changing_a_plugin_recomputes_its_cases_and_nothing_else(tmp_path):
     again = _run(cfg, out)  # nothing changed: the same case ids, from the cache
     assert sorted(again.case_id) == sorted(first.case_id)
     (tmp_path / f"{name}.py").write_text(SPH_DIFF.replace("SCALE = 1.0", "SCALE = 2.0"))
-    _new_process(name)
+    as_in_a_new_process(name)
     third = _run(cfg, out)
     old = dict(zip(first.method + first.dx.astype(str), first.case_id))
     new = dict(zip(third.method + third.dx.astype(str), third.case_id))

@@ -204,10 +204,8 @@ def test_each_component_is_checked_on_its_own_scale(mod):
 
 @pytest.mark.slow
 def test_editing_a_user_function_recomputes_its_cases(tmp_path):
-    import sys
+    from study_runs import as_in_a_new_process
 
-    from sphconv.plugin_run import find_method
-    from sphconv.plugins import plugin_fingerprint, source_fingerprint
     from sphconv.store import read_cases
 
     name = "ufields_edit_recompute"
@@ -234,9 +232,7 @@ def test_editing_a_user_function_recomputes_its_cases(tmp_path):
 
     first = run()
     (tmp_path / f"{name}.py").write_text(FUNCS.replace("SHIFT = 0.0", "SHIFT = 0.25"))
-    for cache in (source_fingerprint, plugin_fingerprint, find_method):  # a new process
-        cache.cache_clear()
-    sys.modules.pop(name, None)
+    as_in_a_new_process(name)
     second = run()
     spec = f"{name}:shifted"
     assert second.loc[spec, "case_id"] != first.loc[spec, "case_id"]
