@@ -91,13 +91,13 @@ example: $(STAMP)
 	$(BIN)/sphconv run examples/cspm/study.toml --out results/cspm
 	$(BIN)/sphconv plot results/cspm --format png
 	$(BIN)/sphconv check results/cspm --report results/cspm/report.md
-	$(BIN)/python -m sphconv.readme
+	$(BIN)/python -m tools.readme
 
 paper: $(STAMP)
 	$(BIN)/sphconv run configs/paper.toml
 	$(BIN)/sphconv plot results/paper --format png --format pdf
 	$(BIN)/sphconv check results/paper --report results/paper/report.md
-	$(BIN)/python -m sphconv.readme
+	$(BIN)/python -m tools.readme
 
 # The paper's tests in 2D and 3D (configs/paper2d.toml, paper3d.toml): the second
 # README command, about half an hour on two cores (the 1D `make paper` takes a minute).
@@ -108,18 +108,18 @@ paper-nd: $(STAMP)
 	$(BIN)/sphconv plot results/paper3d --format png --format pdf
 	$(BIN)/sphconv check results/paper2d --report results/paper2d/report.md
 	$(BIN)/sphconv check results/paper3d --report results/paper3d/report.md
-	$(BIN)/python -m sphconv.readme
+	$(BIN)/python -m tools.readme
 
 stress: $(STAMP)
 	$(BIN)/sphconv run configs/stress.toml
 	$(BIN)/sphconv matrix results/stress
 	$(BIN)/sphconv run configs/stress_nd.toml
 	$(BIN)/sphconv matrix results/stress_nd
-	$(BIN)/python -m sphconv.readme
+	$(BIN)/python -m tools.readme
 
 bench: $(STAMP)
 	$(BIN)/python -m benchmarks.run
-	$(BIN)/python -m sphconv.readme
+	$(BIN)/python -m tools.readme
 
 # Removes the environment, the scratch results and Numba's compiled cache (the *.nbi
 # index and *.nbc code files beside the sources, and NUMBA_CACHE_DIR if it is set).

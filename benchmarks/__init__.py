@@ -29,7 +29,7 @@ What it writes
 * provenance: ``cpu_model, n_cpus, python, numpy, numba, llvmlite, threading_layer,
   numba_max_threads, git_commit, mode, started_utc, load_avg_start, load_avg_end``, and
   what decides whether another machine gives the same numbers (read by
-  ``sphconv.machine``, as in every manifest): ``cpu_flags, numpy_simd_baseline,
+  ``sphconv.results.machine``, as in every manifest): ``cpu_flags, numpy_simd_baseline,
   numpy_simd_dispatch, numpy_cpu_features, libc``.
 
 Figures (PNG, drawn from the table only): ``time_vs_n``, ``pair_rate_vs_n``,
@@ -37,7 +37,7 @@ Figures (PNG, drawn from the table only): ``time_vs_n``, ``pair_rate_vs_n``,
 targets with the measured values, met or not and by how much.
 
 Protocol (benchmarks/core.py): the timed call is the jitted routine on a ``Prepared``
-built once (``sphconv.api.evaluate_into``); median of interleaved repeats after a
+built once (``sphconv.api.core.evaluate_into``); median of interleaved repeats after a
 warm-up.  The machine may be shared: compare ``cpu_median_s`` with ``time_median_s``
 and the load averages before reading much into a small difference.  ``numpy_ref.py`` is the vectorised NumPy rk2 used as the
 speed reference; it is bit-identical to sphconv's rk2 (tests/test_bench_smoke.py).

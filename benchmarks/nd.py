@@ -24,7 +24,7 @@ included (``CellList.n_pairs``); ``n_candidates`` the pairs the 3^d stencil scan
 
 Suites (one tidy row per measurement, in the same table as the 1D suites):
 
-* ``nd_rates``: every method, d, eta and N: the bound call of ``sphconv.api.bind``
+* ``nd_rates``: every method, d, eta and N: the bound call of ``sphconv.api.core.bind``
   (the routine plus the copy of f into cell order) forced to one thread
   (``call.threads = 1``), timed by ``core.measure`` (first call apart, calibrated
   loops of >= 10 ms, median of interleaved repeats, min/max/quartiles kept); all
@@ -36,7 +36,7 @@ Suites (one tidy row per measurement, in the same table as the 1D suites):
   (per candidate, per pair, per particle), ``gflops_per_s`` and the fractions of the
   peak of ``machine_peak``.
 * ``nd_build``: ``CellList.build(x, 2 eta dx)`` on the lattice in its input order (and
-  shuffled, ``build_shuffled``, and the whole ``sphconv.api.prepare``), one thread,
+  shuffled, ``build_shuffled``, and the whole ``sphconv.api.core.prepare``), one thread,
   calibrated and interleaved; ``ns_per_particle``.
 * ``nd_memory``: in a fresh interpreter (``python -m benchmarks.nd memory``): peak RSS
   (VmHWM, reset through /proc/self/clear_refs) above the baseline of an interpreter that
@@ -116,7 +116,7 @@ def tiny_config() -> dict:
 # ------------------------------------------------------------------ flop counts
 
 #: Floating-point operations of each method's inner loops, counted from the code of
-#: sphconv/methods/cells.py, cells_plain.py, cells_rk.py and small.py (their state of
+#: sphconv/methods/cells/engine.py, cells_plain.py, cells_rk.py and small.py (their state of
 #: 2026-12-15 10:34 UTC: recount if those loops change), m = 1 field component, cubic
 #: spline; ``(method, d) -> (per candidate, per pair, per particle)``.  One flop = one
 #: +, -, *, / or sqrt on a double (a division or a square root counts 1 like an
@@ -239,7 +239,7 @@ def machine_peak() -> dict:
     otherwise SSE2 4.  ``scalar`` is the ceiling of the code as compiled: scalar
     double operations without FMA (fastmath is off, so no contraction), two FP ports,
     2 flops/cycle/core."""
-    from sphconv import machine
+    from sphconv.results import machine
 
     flags = set((machine.cpu_flags() or "").split())
     if "avx512f" in flags and "fma" in flags:
@@ -295,7 +295,7 @@ def _n_threads() -> int:
 def _rates_case(cfg, d, eta, side, top, log, peak) -> list[dict]:
     """Every method on one (d, eta, N) case, one thread (and 2 threads if ``top``),
     interleaved."""
-    import sphconv.api as api
+    import sphconv.api.core as api
 
     x, vol = lattice(d, side)
     f = field(x)
@@ -344,8 +344,8 @@ def _gather_call(p, log):
     what every method pays before its own sums (a profile's first split).  None, with a
     message, if the engine's routine cannot be called so."""
     try:
-        from sphconv.methods.cells_plain import kernel_sum_nd
-        from sphconv.methods.cells_rk import rk_tables
+        from sphconv.methods.cells.plain import kernel_sum_nd
+        from sphconv.methods.cells.rk import rk_tables
 
         cl = p.neighbours
         f0, grad3 = np.zeros((p.n, 1)), np.empty((p.n, 1, p.dim))
@@ -380,8 +380,8 @@ def suite_rates(cfg, log) -> list[dict]:
 
 def suite_build(cfg, log) -> list[dict]:
     """``nd_build``: the cell list's build (and the whole prepare) per particle."""
-    import sphconv.api as api
-    from sphconv.kernels import get_kernel
+    import sphconv.api.core as api
+    from sphconv.kernels.shapes import get_kernel
     from sphconv.neighbours.cells import CellList
 
     kappa = get_kernel(KERNEL).kappa
@@ -575,7 +575,7 @@ def memory_worker(method: str, d: int, side: int, eta: float) -> dict:
     the evaluation alone (module docstring)."""
     import gc
 
-    import sphconv.api as api
+    import sphconv.api.core as api
     from sphconv.methods import METHODS
 
     x, vol = lattice(d, 4)
@@ -616,7 +616,7 @@ def compile_worker(method: str, d: int) -> dict:
     """Import, first prepare (the cell list's compile) and first evaluation of
     ``method`` in d dimensions, in this (fresh) interpreter."""
     c0 = time.process_time()
-    import sphconv.api as api
+    import sphconv.api.core as api
     from sphconv.methods import METHODS
 
     imp = time.perf_counter() - _T0  # benchmarks.nd's imports, sphconv's among them

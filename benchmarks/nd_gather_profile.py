@@ -3,7 +3,7 @@ targets (results/bench/nd_gather_profile.txt).
 
     python -m benchmarks.nd_gather_profile [D] [SIDE] [ETA]     # default 2 1000 1.3
 
-The gather of ``sphconv.methods.cells`` (``gather``), rebuilt stage by stage from the
+The gather of ``sphconv.methods.cells.engine`` (``gather``), rebuilt stage by stage from the
 same jitted pieces on the nodes lattice of [0, 1]^d, one thread, process CPU time (best
 of 3 after a warm-up): (1) the candidate scan of the stencil runs with the r^2
 pre-filter and the exact sqrt test; (2) plus the batched shape evaluation through the
@@ -21,8 +21,8 @@ import numba
 import numpy as np
 from numba import int64, njit, uint64
 
-from sphconv.api import prepare
-from sphconv.kernels_nd import shape_eval
+from sphconv.api.core import prepare
+from sphconv.kernels.dims import shape_eval
 from sphconv.neighbours.cells import stencil_runs
 
 

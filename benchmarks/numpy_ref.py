@@ -3,7 +3,7 @@
 It is written the way one would write the method in NumPy without Numba: no Python
 loop over particles, one loop over the window offset k (``j = lo + k``), every step
 a whole-array operation over all particles.  It performs the same floating-point
-operations in the same order as ``sphconv.methods.line_closed.rk2_routine`` (per pair s, w and dw
+operations in the same order as ``sphconv.methods.line.closed.rk2_routine`` (per pair s, w and dw
 as the routine computes them, terms summed in ascending j, masked slots adding an exact
 zero), so its results are bit-identical to sphconv's, which is what
 ``tests/test_bench_smoke.py`` checks.  Only the cubic spline is implemented (the
@@ -22,7 +22,7 @@ __all__ = ["rk2_numpy", "cubic_w", "cubic_dw"]
 
 
 def cubic_w(q: np.ndarray) -> np.ndarray:
-    """M4 cubic B-spline shape, the same expressions as sphconv.kernels._cubic_w."""
+    """M4 cubic B-spline shape, the same expressions as sphconv.kernels.shapes._cubic_w."""
     t = 2.0 - q
     inner = 1.0 - 1.5 * q * q + 0.75 * q * q * q
     outer = 0.25 * t * t * t
@@ -30,7 +30,7 @@ def cubic_w(q: np.ndarray) -> np.ndarray:
 
 
 def cubic_dw(q: np.ndarray) -> np.ndarray:
-    """dw/dq of the cubic spline, as sphconv.kernels._cubic_dw."""
+    """dw/dq of the cubic spline, as sphconv.kernels.shapes._cubic_dw."""
     t = 2.0 - q
     inner = -3.0 * q + 2.25 * q * q
     outer = -0.75 * t * t
@@ -94,7 +94,7 @@ def _sums(x, vol, f, h, lo, hi, qscale, norm):
 def _finish(acc, lo, hi, h, cond_limit):
     """Condition number, flag and gradient of every particle from its sums.
 
-    A deliberate twin of the finish of ``sphconv.methods.line_closed.rk2_routine``: the
+    A deliberate twin of the finish of ``sphconv.methods.line.closed.rk2_routine``: the
     same formulas, written again as whole-array NumPy so that this
     module stays an independent reference that shares no code with what it checks.
     """

@@ -59,7 +59,7 @@ def _since(start) -> tuple[float, float]:
 
 
 def _cache_counts(meth) -> dict:
-    from sphconv.kernels import _kernel_table
+    from sphconv.kernels.shapes import _kernel_table
 
     def total(disp, what):
         return int(sum(getattr(disp.stats, what).values()))
@@ -75,7 +75,7 @@ def compile_times(method: str) -> dict:
     import numpy as np
 
     import sphconv
-    from sphconv.api import evaluate_into
+    from sphconv.api.core import evaluate_into
     from sphconv.methods import METHODS
 
     imp = _since(t0)
@@ -112,7 +112,7 @@ def memory(method: str, n: int, eta: float) -> dict:
     import numpy as np
 
     import sphconv
-    from sphconv.api import evaluate_into
+    from sphconv.api.core import evaluate_into
     from sphconv.methods import METHODS
 
     from .core import field

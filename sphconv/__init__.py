@@ -6,14 +6,14 @@ any method or field on them), ``GradientResult``, ``make_particles``, and the re
 ``KERNELS``, ``METHODS``, ``LAYOUTS`` with their lookups.  Conventions and formulas:
 docs/conventions.md.
 """
-from .api import DEFAULT_COND_LIMIT, GradientResult, Prepared, gradient, prepare, run_prepared
-from .kernels import KERNELS, get_kernel
-from .methods import METHODS, get_method
-from .neighbours import windows
-from .particles import LAYOUTS, make_particles
-from .particles_nd import LAYOUTS_ND
-from .particle_files import load_particles
-from .user_fields import check_function
+from sphconv.api.core import DEFAULT_COND_LIMIT, GradientResult, Prepared, gradient, prepare, run_prepared
+from sphconv.kernels.shapes import KERNELS, get_kernel
+from sphconv.methods import METHODS, get_method
+from sphconv.neighbours import windows
+from sphconv.particles.line import LAYOUTS, make_particles
+from sphconv.particles.box import LAYOUTS_ND
+from sphconv.particles.files import load_particles
+from sphconv.fields.user import check_function
 
 __version__ = "0.1.0"
 __all__ = ["gradient", "prepare", "run_prepared", "Prepared", "GradientResult",

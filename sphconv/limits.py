@@ -8,7 +8,7 @@ so that an absurd value is refused at once with a message naming its key, instea
 a hang, an unbounded allocation or an ``OverflowError``.  The caps are far beyond
 any useful study (the paper's has 352 scene rows and at most 20481 particles a case,
 the stress study 1548 rows and 2e7 intervals in its finest case) and far below what would exhaust
-the arithmetic; the memory estimate of a run (``sphconv.runner.check_memory``)
+the arithmetic; the memory estimate of a run (``sphconv.run.runner.check_memory``)
 refuses a case that does not fit in memory well before :data:`MAX_INTERVALS`.
 
 No imports from sphconv: every module may use these.

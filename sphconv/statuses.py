@@ -8,7 +8,7 @@ Particle flags (int8, one per particle, written by the gradient routines)
 3 ill-conditioned (scaled condition number above ``cond_limit``), 4 overflow (the
 method's arithmetic left float64 although nothing was singular: field values near the
 largest double, or a spacing so small that ``f / h`` overflows; set by the API after
-every routine, ``sphconv.checks.flag_overflow``).  A flagged particle's gradient is NaN
+every routine, ``sphconv.api.checks.flag_overflow``).  A flagged particle's gradient is NaN
 unless the scene's singular policy gives it a counted value.
 
 Case statuses (one per row of the tables), best first

@@ -146,7 +146,7 @@ def _spacing(meth, d, many=False) -> float:
 def _particles(layout, d, dx):
     """``(x, x_in, vol)``: positions as (n, d), as the API takes them ((n,) in 1D: the line
     engine, the studies' path), and volumes."""
-    from .particles import make_particles
+    from sphconv.particles.line import make_particles
 
     x, vol = make_particles(layout, 0.0, 1.0, dx, dim=d, seed=1)
     return (x.reshape(-1, 1) if d == 1 else x), x, vol
@@ -160,7 +160,7 @@ def _eta_for(meth, d) -> float:
 def _flag_problems(res, need, cond_limit) -> list:
     """Rule 3 of the module docstring at every particle of ``res``: the first violation
     of each kind, as text."""
-    from .statuses import FLAG_FEW, FLAG_ILLCOND, FLAG_OK, FLAG_OVERFLOW
+    from sphconv.statuses import FLAG_FEW, FLAG_ILLCOND, FLAG_OK, FLAG_OVERFLOW
 
     n, fl, cond = res.n_neighbours, res.flag, res.cond
     out = []
@@ -180,7 +180,7 @@ def _flag_problems(res, need, cond_limit) -> list:
 
 
 def _reproduction(name, meth, d, layout, seed):
-    from .api import DEFAULT_COND_LIMIT, gradient
+    from sphconv.api.core import DEFAULT_COND_LIMIT, gradient
 
     dx = _spacing(meth, d)
     x, xin, vol = _particles(layout, d, dx)
@@ -228,7 +228,7 @@ def _reproduction(name, meth, d, layout, seed):
 
 
 def _shapes(name, meth, d):
-    from .api import gradient
+    from sphconv.api.core import gradient
 
     dx = _spacing(meth, d)
     x, xin, vol = _particles("nodes", d, dx)
@@ -272,8 +272,8 @@ def _shapes(name, meth, d):
 
 
 def _starved(name, meth, d):
-    from .api import DEFAULT_COND_LIMIT, gradient
-    from .statuses import FLAG_NAMES
+    from sphconv.api.core import DEFAULT_COND_LIMIT, gradient
+    from sphconv.statuses import FLAG_NAMES
 
     dx = _spacing(meth, d)
     x, xin, vol = _particles("nodes", d, dx)
@@ -301,8 +301,8 @@ def _starved(name, meth, d):
 def _determinism(name, meth, d):
     import numba
 
-    from .api import bind, evaluate_into, prepare
-    from .threads import limit_threads
+    from sphconv.api.core import bind, evaluate_into, prepare
+    from sphconv.threads import limit_threads
 
     if numba.get_num_threads() < 2:
         return [Finding("determinism", f"dim {d}", True, "one thread available",
@@ -334,8 +334,8 @@ def _determinism(name, meth, d):
 
 def _raw(meth, d):
     """A user's method called directly: flags in range, NaN where it flags."""
-    from .api import prepare
-    from .plugin import Context, read_only
+    from sphconv.api.core import prepare
+    from sphconv.plugin.contract import Context, read_only
 
     dx = _spacing(meth, d)
     x, xin, vol = _particles("jittered", d, dx)
@@ -368,7 +368,7 @@ def check_method(name: str, dims: tuple | None = None, seed: int = 0) -> Report:
     """Check ``name`` (a built-in method, a spec or a plugin name) against the contract
     in each of its dimensions (or ``dims``); a ``Report`` (module docstring).  ValueError
     for an unknown method or a dimension it does not claim."""
-    from .methods import get_method
+    from sphconv.methods import get_method
 
     meth = get_method(name)
     dims = meth.dims if dims is None else tuple(dims)

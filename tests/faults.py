@@ -29,8 +29,8 @@ from pathlib import Path
 import pandas as pd
 from click.testing import CliRunner
 
-from sphconv.cli import main
-from sphconv.schema import columns_of
+from sphconv.cli.main import main
+from sphconv.results.schema import columns_of
 
 TINY = """\
 [study]

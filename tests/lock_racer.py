@@ -1,9 +1,9 @@
 """The worker of test_lock's race, in a module of its own so that a spawned worker
-imports only this and sphconv.lock (not the test modules' pandas and click)."""
+imports only this and sphconv.results.lock (not the test modules' pandas and click)."""
 import os
 import threading
 
-from sphconv.lock import LockHeld, RunLock
+from sphconv.results.lock import LockHeld, RunLock
 
 
 def racer(path, barrier, results, trials):

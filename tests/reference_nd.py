@@ -15,7 +15,7 @@ Contents
   gradient with respect to the first argument's position (zero at r = 0).  A kappa
   override stretches the shape so its support is ``kappa' h`` and it still integrates to
   one in d dimensions: ``W(r, h; kappa') = sigma s^d / h^d w(s |r| / h)``,
-  ``s = kappa / kappa'`` (in 1D this is sphconv.kernels.Kernel.scaled's ``sigma * s``);
+  ``s = kappa / kappa'`` (in 1D this is sphconv.kernels.shapes.Kernel.scaled's ``sigma * s``);
 * ``neighbours``: all j with sqrt(sum_k (x_ik - x_jk)^2) < kappa h (strict, in float64,
   squares summed in axis order), self included;
 * ``gradient(method, x, vol, f, h, ...)`` for sph, sph_diff, kgc, cgck, rk0..rk3 (full
@@ -336,7 +336,7 @@ def error_classes(x, lo, hi, radius):
     d = x.shape[1]
     lo = [float(v) for v in np.broadcast_to(np.asarray(lo, dtype=np.float64), (d,))]
     hi = [float(v) for v in np.broadcast_to(np.asarray(hi, dtype=np.float64), (d,))]
-    # 2D/3D: a distance within 1e-9 of the radius only touches (sphconv.particles_nd.TOUCH)
+    # 2D/3D: a distance within 1e-9 of the radius only touches (sphconv.particles.box.TOUCH)
     r = radius if d == 1 else radius - radius * 1e-9
     out = []
     for p in x:

@@ -17,7 +17,7 @@ from pathlib import Path
 
 from click.testing import CliRunner
 
-from sphconv.cli import main
+from sphconv.cli.main import main
 
 #: study -> dx levels kept: paper's 6 of 11 give the figures' slopes in seconds;
 #: stress's 3 cover every scene's breakdown at the coarse end; paper2d's 4 of 8 (N up to
@@ -64,8 +64,8 @@ def as_in_a_new_process(module: str) -> None:
     version), so that a test can edit a user's module and run again."""
     import sys
 
-    from sphconv.plugin_run import find_method
-    from sphconv.plugins import plugin_fingerprint, source_fingerprint
+    from sphconv.plugin.run import find_method
+    from sphconv.plugin.discover import plugin_fingerprint, source_fingerprint
 
     sys.modules.pop(module, None)
     for cache in (source_fingerprint, plugin_fingerprint, find_method):

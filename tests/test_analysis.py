@@ -9,12 +9,12 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from sphconv import analysis
-from sphconv.cheapest import cheapest_table
-from sphconv.analysis import (analyse, fit_loglog, fit_points, slopes,
+from sphconv.analysis import slopes as analysis
+from sphconv.analysis.cheapest import cheapest_table
+from sphconv.analysis.slopes import (analyse, fit_loglog, fit_points, slopes,
                               t_quantile, work_precision, write_slopes)
 from sphconv.statuses import worst_status
-from sphconv.store import read_cases
+from sphconv.results.store import read_cases
 
 DX = 0.1 * 0.5 ** np.arange(10)  # the paper's ladder: 0.1 halved nine times
 

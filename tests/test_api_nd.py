@@ -1,4 +1,4 @@
-"""The d-dimensional API (sphconv.api_nd): shapes, vector fields, validation, reuse.
+"""The d-dimensional API (sphconv.api.nd): shapes, vector fields, validation, reuse.
 
 x of shape (N, d) (d = 1, 2, 3) runs the cells engine; x of shape (N,) runs the line
 engine unless the method has no line routine or f has components (the 1D-caller rule
@@ -13,8 +13,8 @@ import reference_nd as ref
 import sphconv
 from nd_cases import (BOTH, CORE, FACTOR, ND_METHODS, assert_within, check_flag_contract,
                       neighbour_mask, particles, roundoff, smooth_field)
-from sphconv.api import GradientResult, bind, prepare, run_prepared
-from sphconv.api_nd import MAX_COORD, PreparedND, kernel_sums
+from sphconv.api.core import GradientResult, bind, prepare, run_prepared
+from sphconv.api.nd import MAX_COORD, PreparedND, kernel_sums
 
 
 def _set(d, layout="jittered", n=None, seed=6):

@@ -5,7 +5,7 @@ from pathlib import Path
 import pytest
 from click.testing import CliRunner
 
-from sphconv.cli import main
+from sphconv.cli.main import main
 
 SMOKE = "configs/smoke.toml"
 

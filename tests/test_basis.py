@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from sphconv.methods import basis
-from sphconv.methods.line_rkp import _hankel_index
+from sphconv.methods.line.rkp import _hankel_index
 
 
 @pytest.mark.parametrize("dim,order,count", [(1, 2, 3), (2, 2, 6), (3, 2, 10), (1, 0, 1),

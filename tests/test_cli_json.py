@@ -17,7 +17,7 @@ import pytest
 from click.testing import CliRunner
 from faults import WriteFaults, assert_no_traceback, leftovers
 
-from sphconv.cli import CLAIM_COLUMNS, _json_value, main
+from sphconv.cli.main import CLAIM_COLUMNS, _json_value, main
 
 DX = 0.1 * 0.5 ** np.arange(4)
 
@@ -80,14 +80,14 @@ def test_python_dash_m_runs_the_cli():
 
 
 def test_list_json_has_every_registry_with_its_fields():
-    from sphconv.kernels import KERNELS
+    from sphconv.kernels.shapes import KERNELS
     from sphconv.methods import METHODS
 
     r = _invoke("list", "--json")
     assert r.exit_code == 0, r.output
     doc = _json_stdout(r)
     assert list(doc) == ["methods", "kernels", "functions", "layouts"]
-    from sphconv.plugins import entry_point_names
+    from sphconv.plugin.discover import entry_point_names
 
     # the built-in methods, then the installed plugins (make install adds examples/cspm)
     assert [m["name"] for m in doc["methods"]] == [*METHODS, *entry_point_names()]
@@ -111,7 +111,7 @@ def test_list_text_still_shows_every_method():
 
 
 def test_info_json_is_the_machine_info_dict():
-    from sphconv.machine import machine_info
+    from sphconv.results.machine import machine_info
 
     r = _invoke("info", "--json")
     assert r.exit_code == 0, r.output
@@ -183,7 +183,7 @@ def test_an_unwritable_results_folder_is_a_write_error(tmp_path, code):
     assert _json_stdout(r)["summary"]["n_pass"] == 1
     with WriteFaults(root).fail(0, code, sticky=True):
         r = _invoke("check", root, "--json", "--report", root / "report.md")
-    assert r.exit_code == 3, r.output  # sphconv.fileio.EXIT_WRITE
+    assert r.exit_code == 3, r.output  # sphconv.results.fileio.EXIT_WRITE
     assert f"cannot write {root / 'report.md'}: {os.strerror(code)}" in r.stderr
     assert not (root / "claims.csv").exists() and leftovers(root) == []
 

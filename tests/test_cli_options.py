@@ -11,9 +11,9 @@ import click
 import pytest
 from click.testing import CliRunner
 
-from sphconv.cli import main
-from sphconv.schema import COLUMNS
-from sphconv.run_options import parse_particles_filter, select_particles
+from sphconv.cli.main import main
+from sphconv.results.schema import COLUMNS
+from sphconv.run.options import parse_particles_filter, select_particles
 from sphconv.errors import UserError
 
 SMOKE = "configs/smoke.toml"
@@ -120,8 +120,8 @@ def test_a_selector_that_matches_nothing_is_refused(text, named):
 
 
 def test_a_selector_picks_what_it_names():
-    from sphconv.config import load_study
-    from sphconv.study import expand
+    from sphconv.config.load import load_study
+    from sphconv.run.study import expand
 
     _, unique = expand(load_study(SMOKE))
     hit = select_particles(parse_particles_filter("method=rk2,eta=2,dx=0.05"), unique)

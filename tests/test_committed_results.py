@@ -5,7 +5,7 @@ the committed tables stay readable by `plot`, `check` and `matrix`, and a schema
 
 The fresh runs are the reduced ones of tests/study_runs.py (the coarsest dx levels,
 minimum repeats), so every fresh row is a row of the committed full run.  Both tables go
-through the one reader, ``sphconv.store.read_cases``, which upgrades older tables; rows are matched on the identity columns of a case (``schema.IDENTITY_COLUMNS``;
+through the one reader, ``sphconv.results.store.read_cases``, which upgrades older tables; rows are matched on the identity columns of a case (``schema.IDENTITY_COLUMNS``;
 ``case_id`` also hashes the code version, so it differs by design).  Every derived,
 error, diagnostic and status column must be equal to the last bit (NaN equal to NaN);
 timing and provenance columns differ between runs by nature and are not compared.
@@ -23,9 +23,9 @@ import pytest
 from click.testing import CliRunner
 from study_runs import reduced_run
 
-from sphconv.cli import main
-from sphconv.schema import IDENTITY_COLUMNS, columns_of
-from sphconv.store import read_cases
+from sphconv.cli.main import main
+from sphconv.results.schema import IDENTITY_COLUMNS, columns_of
+from sphconv.results.store import read_cases
 
 # Whole studies or worker processes: left out by `make test-fast` (tests/conftest.py).
 pytestmark = pytest.mark.slow
@@ -142,8 +142,8 @@ def test_a_schema_1_table_is_upgraded_by_the_reader():
 
 
 def test_the_committed_tables_are_the_current_schema(committed_copy):
-    from sphconv.schema import SCHEMA_VERSION
-    from sphconv.store import read_manifest
+    from sphconv.results.schema import SCHEMA_VERSION
+    from sphconv.results.store import read_manifest
 
     for name in STUDIES:
         assert read_manifest(committed_copy / name).get("schema_version") == SCHEMA_VERSION

@@ -20,9 +20,9 @@ import pytest
 from click.testing import CliRunner
 from faults import assert_no_traceback
 
-from sphconv.cli import main
-from sphconv.compare import DEFAULT_RTOL, differs
-from sphconv.store import tables_sha
+from sphconv.cli.main import main
+from sphconv.results.compare import DEFAULT_RTOL, differs
+from sphconv.results.store import tables_sha
 
 STUDY = """\
 [study]
@@ -222,7 +222,7 @@ def test_matched_by_case_not_by_case_id(runs):
 def test_older_schema_is_upgraded_and_its_unrecorded_columns_skipped(runs):
     """A folder of schema 3 (no 2D columns: read_cases fills rmse_face with NaN) against
     the same results in schema 4: no change, and the report names what it skipped."""
-    from sphconv.schema import _V3_NEW
+    from sphconv.results.schema import _V3_NEW
 
     old = _edit(runs["A"], runs["dir"] / "schema3",
                 lambda df: df.drop(columns=list(_V3_NEW)),

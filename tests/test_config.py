@@ -5,9 +5,9 @@ from pathlib import Path
 
 import pytest
 
-from sphconv.config import load_study, parse_study
+from sphconv.config.load import load_study, parse_study
 from sphconv.errors import ConfigError
-from sphconv.study import expand
+from sphconv.run.study import expand
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -155,7 +155,7 @@ def test_more_errors_name_the_key(old, new, where, what):
 
 def _imported_by_loading(config="configs/paper.toml"):
     """The heavy modules a fresh interpreter holds after loading ``config``."""
-    code = ("import sys; from sphconv.config import load_study; "
+    code = ("import sys; from sphconv.config.load import load_study; "
             f"load_study({config!r}); "
             "print(' '.join(m for m in ('matplotlib', 'pandas') if m in sys.modules))")
     done = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,
@@ -174,8 +174,8 @@ JITTERED = GOOD.replace('dx = {', 'layout = "jittered"\ndx = {')
 
 
 def test_every_layout_parameter_is_a_scene_key_with_the_registry_default():
-    from sphconv.config import SCENE_KEYS
-    from sphconv.particles import LAYOUTS
+    from sphconv.config.load import SCENE_KEYS
+    from sphconv.particles.line import LAYOUTS
 
     for lay in LAYOUTS.values():
         for p in lay.params:
@@ -216,8 +216,8 @@ def test_parameters_of_other_layouts_are_ignored():
 def test_shipped_configs_give_the_committed_cases(name):
     """The study files read as before: the cases of configs/<name>.toml, in order, are
     those of the committed results/<name> (read through the one reader)."""
-    from sphconv.schema import CASE_COLUMNS
-    from sphconv.store import read_cases
+    from sphconv.results.schema import CASE_COLUMNS
+    from sphconv.results.store import read_cases
 
     rows, _ = expand(load_study(f"configs/{name}.toml"))
     committed = read_cases(f"results/{name}")

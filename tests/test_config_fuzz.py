@@ -23,12 +23,12 @@ from pathlib import Path
 from click.testing import CliRunner
 from hypothesis import HealthCheck, given, settings, strategies as st
 
-from sphconv.cli import main
-from sphconv.config import parse_study
+from sphconv.cli.main import main
+from sphconv.config.load import parse_study
 from sphconv.errors import ConfigError
 from sphconv.limits import MAX_INTERVALS, MAX_ROWS
-from sphconv.sizes import scene_rows
-from sphconv.study import expand
+from sphconv.config.sizes import scene_rows
+from sphconv.run.study import expand
 from toml_text import toml_document
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -217,7 +217,7 @@ def test_absurd_sizes_fail_fast_in_bounded_memory():
     code = f"""
 import copy, resource, sys
 sys.path.insert(0, {str(ROOT / 'tests')!r})
-from sphconv.config import parse_study
+from sphconv.config.load import parse_study
 from sphconv.errors import ConfigError
 from test_config_fuzz import ABSURD, BASE, toml_document
 resource.setrlimit(resource.RLIMIT_AS, (2 ** 30, 2 ** 30))  # 1 GiB; the imports take ~350 MB

@@ -1,7 +1,7 @@
 """Damaged or foreign results folders (issue 12, class 2), as classes of damage.
 
 Every command reads a results folder through one validating reader
-(``sphconv.store.read_manifest`` and ``read_cases``).  The damages: each file of a
+(``sphconv.results.store.read_manifest`` and ``read_cases``).  The damages: each file of a
 folder cut in half, emptied, garbled, replaced by a folder or removed; every key of the
 manifest and of its scenes given each JSON type; a manifest written by another run or
 study beside the tables; tables missing a column or holding text in a number column.

@@ -1,4 +1,4 @@
-"""Distributed execution (sphconv.executors): a dask LocalCluster of two worker processes
+"""Distributed execution (sphconv.run.executors): a dask LocalCluster of two worker processes
 and the local process pool give the serial run's numbers bit for bit, a worker killed
 mid-run loses nothing that had finished, and --executor dask without dask exits 2."""
 import json
@@ -19,11 +19,11 @@ from click.testing import CliRunner
 import dask
 from distributed import Client, LocalCluster
 
-from sphconv.cli import main
-from sphconv.config import load_study
-from sphconv.executors import (DASK_HINT, DaskExecutor, ProcessExecutor, available_cores,
+from sphconv.cli.main import main
+from sphconv.config.load import load_study
+from sphconv.run.executors import (DASK_HINT, DaskExecutor, ProcessExecutor, available_cores,
                                split_groups)
-from sphconv.study import expand, group_cases
+from sphconv.run.study import expand, group_cases
 from sphconv.threads import threads_for
 
 # Whole studies or worker processes: left out by `make test-fast` (tests/conftest.py).
@@ -168,7 +168,7 @@ def test_killed_dask_worker_loses_only_its_running_cases(cluster, tmp_path):
     def kill(proc):
         os.kill(next(iter(pids.values())), signal.SIGKILL)
 
-    cmd = [sys.executable, "-m", "sphconv.cli", "run", str(cfg), "--out", str(out), "-q",
+    cmd = [sys.executable, "-m", "sphconv.cli.main", "run", str(cfg), "--out", str(out), "-q",
            "--executor", "dask", "--scheduler", lc.scheduler_address]
     rc, output, before = _kill_mid_run(cmd, out, kill)
     assert rc == 0, output  # the scheduler reran the lost task on the other worker
@@ -186,7 +186,7 @@ def test_killed_pool_worker_loses_only_its_running_case(tmp_path):
         assert workers
         workers[0].kill()
 
-    cmd = [sys.executable, "-m", "sphconv.cli", "run", str(cfg), "--out", str(out),
+    cmd = [sys.executable, "-m", "sphconv.cli.main", "run", str(cfg), "--out", str(out),
            "--executor", "processes", "--jobs", "2"]  # not -q: the warning is checked
     rc, output, before = _kill_mid_run(cmd, out, kill)
     assert rc == 0, output

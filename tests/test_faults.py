@@ -21,9 +21,11 @@ import pytest
 from faults import (CODES, WriteFaults, assert_no_traceback, invoke, leftovers, stable_table,
                     target_of, tiny_config)
 
-from sphconv import fileio, readme
-from sphconv.lock import RunLock
-from sphconv.store import Store
+from sphconv.results import fileio
+
+from tools import readme
+from sphconv.results.lock import RunLock
+from sphconv.results.store import Store
 
 N_CASES = 4  # faults.TINY: 2 methods x 2 dx
 
@@ -276,7 +278,7 @@ def _limited_run(cfg, out, limit: int):
     (RLIMIT_FSIZE; SIGXFSZ ignored, so the write fails with EFBIG instead of killing it)."""
     code = ("import resource, signal; signal.signal(signal.SIGXFSZ, signal.SIG_IGN); "
             f"resource.setrlimit(resource.RLIMIT_FSIZE, ({limit}, {limit})); "
-            "from sphconv.cli import main; main()")
+            "from sphconv.cli.main import main; main()")
     return subprocess.run([sys.executable, "-c", code, "run", str(cfg), "--out", str(out), "-q"],
                           capture_output=True, text=True, timeout=300)
 

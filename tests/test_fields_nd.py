@@ -1,4 +1,4 @@
-"""The test functions of x in d = 1, 2, 3 (sphconv/fields_nd.py): exact gradients, the
+"""The test functions of x in d = 1, 2, 3 (sphconv/fields/functions.py): exact gradients, the
 documented order of operations bit for bit, pinned values, parameter and shape checks,
 labels, and the scene setting that refuses a function of the wrong dimension."""
 import math
@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from sphconv.errors import ConfigError
-from sphconv.fields import FIELDS, _ipow, make_field
-from sphconv.fields_nd import unit_normal
-from sphconv.scene_settings import functions
+from sphconv.fields.registry import FIELDS, _ipow, make_field
+from sphconv.fields.functions import unit_normal
+from sphconv.config.scene import functions
 
 EPS = np.finfo(np.float64).eps
 ND = ("mono", "waves", "sinexp", "front", "bump")
@@ -28,7 +28,7 @@ def _points(d, n=40, seed=1):
 
 # ------------------------------------------------- the documented order, bit for bit
 # Python floats and the math module (the same C library _libm calls), one operation
-# at a time in the order the docstring of sphconv/fields_nd.py gives.
+# at a time in the order the docstring of sphconv/fields/functions.py gives.
 
 def _ref_pow(r, p):
     out = 1.0 if p == 0 else r
@@ -238,7 +238,7 @@ def test_mono_gradient_matches_complex_step(i):
 # ---------------------------------------------------------------- pinned values
 # (name, params, x, f, grad) as float.hex: mono is IEEE products and sums only (the same
 # on every machine); the others call the C library (the same for glibc on CPUs with
-# FMA and AVX2, see the docstring of sphconv/fields.py).  Do not edit them to pass: a
+# FMA and AVX2, see the docstring of sphconv/fields/registry.py).  Do not edit them to pass: a
 # change moves every nD table.
 PINNED = [
     ("mono", {"terms": C3}, [0.3, 1.7, 1.1],
@@ -435,19 +435,19 @@ def test_scene_functions_refuse_with_the_key(items, dim, key, match):
 def test_sphconv_list_shows_the_nd_functions():
     from click.testing import CliRunner
 
-    from sphconv.cli import main
+    from sphconv.cli.main import main
 
     out = CliRunner().invoke(main, ["list"]).output
     assert all(f"  {n} " in out for n in ND)
 
 
 def test_fields_nd_imports_first_and_registers_every_function():
-    code = ("import sphconv.fields_nd as nd; from sphconv.fields import FIELDS; "
+    code = ("import sphconv.fields.functions as nd; from sphconv.fields.registry import FIELDS; "
             "assert [e[0] for e in nd.ENTRIES] == list(FIELDS)[5:]; print('ok')")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          timeout=120)
     assert out.stdout.strip() == "ok", out.stderr
-    assert _ipow(np.array([2.0]), 3)[0] == 8.0  # sphconv.fields' own helper is still there
+    assert _ipow(np.array([2.0]), 3)[0] == 8.0  # sphconv.fields.registry' own helper is still there
 
 
 def test_scene_functions_dim_none_skips_the_dim_check():

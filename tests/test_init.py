@@ -20,9 +20,9 @@ import pytest
 from click.testing import CliRunner
 from faults import assert_no_traceback
 
-from sphconv.cli import main
-from sphconv.cli_init import DEFAULT_TEMPLATE, TEMPLATES, results_folder, template_bytes
-from sphconv.config import load_study
+from sphconv.cli.main import main
+from sphconv.cli.init import DEFAULT_TEMPLATE, TEMPLATES, results_folder, template_bytes
+from sphconv.config.load import load_study
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -101,7 +101,7 @@ def test_init_writes_the_default_template_and_says_what_next(tmp_path, monkeypat
 @pytest.mark.parametrize("name", sorted(TEMPLATES))
 def test_printed_results_folder_is_where_run_writes(tmp_path, monkeypatch, name):
     """``run`` writes to ``study.out or results/<study name>`` below the working
-    directory (sphconv.cli.run); the commands init prints must name that folder."""
+    directory (sphconv.cli.main.run); the commands init prints must name that folder."""
     res = _init(tmp_path, monkeypatch, "--template", name, "studies/x.toml")  # no folder
     assert res.exit_code == 2 and "studies does not exist" in res.stderr, res.output
     (tmp_path / "studies").mkdir()

@@ -1,4 +1,4 @@
-"""Smoothing kernels (sphconv.kernels): normalisation, derivative, support, continuity.
+"""Smoothing kernels (sphconv.kernels.shapes): normalisation, derivative, support, continuity.
 
 Every entry of sphconv.KERNELS is checked; a kernel added to the registry without an
 entry in tests/reference.py (its textbook formula, breakpoints and support) makes
@@ -13,7 +13,7 @@ import pytest
 
 import reference as ref
 import sphconv
-from sphconv.kernels import pair_table
+from sphconv.kernels.shapes import pair_table
 
 EPS = np.finfo(np.float64).eps
 NAMES = list(sphconv.KERNELS)

@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 import reference_nd as R
-from sphconv.kernels import KERNELS, get_kernel
+from sphconv.kernels.shapes import KERNELS, get_kernel
 
 EPS = np.finfo(np.float64).eps
 DIMS = (1, 2, 3)

@@ -19,7 +19,7 @@ from faults import assert_no_traceback, invoke, tiny_config
 from lock_racer import racer
 
 from sphconv.errors import UserError
-from sphconv.lock import LockHeld, RunLock
+from sphconv.results.lock import LockHeld, RunLock
 
 WORKERS = 6    # more processes than the 2 cores: the scheduler interleaves them
 TRIALS = 200   # as many as the report (two winners in 12 of 200); milliseconds each
@@ -75,7 +75,7 @@ def test_racing_processes_take_a_stale_lock_exactly_once(tmp_path):
 
 def test_a_run_killed_holding_the_lock_leaves_it_free(tmp_path):
     path = tmp_path / ".lock"
-    code = ("import sys, time; from sphconv.lock import RunLock; RunLock(sys.argv[1]).acquire(); "
+    code = ("import sys, time; from sphconv.results.lock import RunLock; RunLock(sys.argv[1]).acquire(); "
             "print('held', flush=True); time.sleep(120)")
     proc = subprocess.Popen([sys.executable, "-c", code, str(path)], stdout=subprocess.PIPE,
                             text=True)

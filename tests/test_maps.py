@@ -12,12 +12,12 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from sphconv.cheapest import cheapest_table
+from sphconv.analysis.cheapest import cheapest_table
 from sphconv.errors import ConfigError, UserError
-from sphconv.figures import MAP_MAX_PARTICLES, map_cases, map_rows, validate_figure
-from sphconv.maps import plane_mask
-from sphconv.plots import plot_results
-from sphconv.schema import SCHEMA_VERSION
+from sphconv.plots.figures import MAP_MAX_PARTICLES, map_cases, map_rows, validate_figure
+from sphconv.plots.maps import plane_mask
+from sphconv.plots.draw import plot_results
+from sphconv.results.schema import SCHEMA_VERSION
 
 DX2 = (0.4, 0.2, 0.1, 0.05)
 

@@ -464,7 +464,7 @@ def test_list_shows_every_method_with_its_dimensions_and_engine():
     # dimensions it runs in and the engine that runs it come from the registry.
     from click.testing import CliRunner
 
-    from sphconv.cli import main
+    from sphconv.cli.main import main
 
     out = CliRunner().invoke(main, ["list"]).output
     for name, m in METHODS.items():

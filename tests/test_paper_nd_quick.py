@@ -20,7 +20,7 @@ import pytest
 from click.testing import CliRunner
 from study_runs import reduced_run
 
-from sphconv.cli import main
+from sphconv.cli.main import main
 from sphconv.methods import METHODS
 from sphconv.statuses import STATUSES
 

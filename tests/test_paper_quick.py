@@ -12,7 +12,7 @@ import pytest
 from click.testing import CliRunner
 from study_runs import reduced_run
 
-from sphconv.cli import main
+from sphconv.cli.main import main
 
 # Whole studies or worker processes: left out by `make test-fast` (tests/conftest.py).
 pytestmark = pytest.mark.slow

@@ -12,12 +12,12 @@ import pytest
 from click.testing import CliRunner
 
 import sphconv
-from sphconv.cli import main
-from sphconv.config import load_study
+from sphconv.cli.main import main
+from sphconv.config.load import load_study
 from sphconv.errors import ConfigError
-from sphconv.particle_files import (MIN_PARTICLES, ROOTS_ENV, file_sha256, load_particles,
+from sphconv.particles.files import (MIN_PARTICLES, ROOTS_ENV, file_sha256, load_particles,
                                     resolve)
-from sphconv.study import expand
+from sphconv.run.study import expand
 
 RNG = np.random.default_rng(7)
 

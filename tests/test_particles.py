@@ -189,24 +189,24 @@ PARAM_SETS = {"jittered": [{"base": "nodes"}, {"base": "cells", "jitter": 0.1}]}
 
 @pytest.mark.parametrize("layout", LAYOUTS)
 def test_registry_count_is_the_number_of_particles_built(layout):
-    entry = sphconv.particles.get_layout(layout)
+    entry = sphconv.particles.line.get_layout(layout)
     for params in PARAM_SETS.get(layout, [{}]):
         x, _ = sphconv.make_particles(layout, 0.0, 2.0, 0.05, seed=1, **params)
         assert x.size == entry.count(40, entry.check_params(params))
 
 
 def test_layout_params_json_is_canonical():
-    lay = sphconv.particles.get_layout("jittered")
+    lay = sphconv.particles.line.get_layout("jittered")
     a = lay.params_json(jitter=0.25, base="nodes")
     assert a == lay.params_json(base="nodes", jitter=0.25) == lay.params_json() == (
         '{"base": "nodes", "jitter": 0.25}')
     assert lay.params_json(jitter=0) == '{"base": "nodes", "jitter": 0.0}'  # numbers as float
-    assert sphconv.particles.get_layout("nodes").params_json() == "{}"
+    assert sphconv.particles.line.get_layout("nodes").params_json() == "{}"
     with pytest.raises(ValueError, match="takes no parameter 'ratio'"):
         lay.params_json(ratio=1.1)
     with pytest.raises(ValueError, match="jitter must be"):
         lay.params_json(jitter=True)  # a bool is not a number (TOML has both)
-    assert sphconv.particles.describe_layout_params(a) == "base=nodes, jitter=0.25"
+    assert sphconv.particles.line.describe_layout_params(a) == "base=nodes, jitter=0.25"
 
 
 def test_undeclared_parameter_is_refused_by_make_particles():
@@ -217,8 +217,8 @@ def test_undeclared_parameter_is_refused_by_make_particles():
 def test_a_new_layout_is_one_registry_entry(monkeypatch):
     """What the module docstring promises: one Layout entry, and make_particles, the
     particle count and the layout_params column all know the new layout."""
-    from sphconv.particles import LAYOUTS as REGISTRY, Layout, LayoutParam
-    from sphconv.study import Case
+    from sphconv.particles.line import LAYOUTS as REGISTRY, Layout, LayoutParam
+    from sphconv.run.study import Case
 
     def stretched(a, b, n, dx, rng, power):
         return a + (b - a) * (np.arange(n + 1) / n) ** power

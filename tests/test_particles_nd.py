@@ -1,4 +1,4 @@
-"""Particles in a box in d = 2 and 3 (sphconv.make_particles(dim=d), sphconv/particles_nd.py),
+"""Particles in a box in d = 2 and 3 (sphconv.make_particles(dim=d), sphconv/particles/box.py),
 against the module contract and ../shared/paper/NOTES-nd.md, "Particles"."""
 from __future__ import annotations
 
@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 
 import sphconv
-import sphconv.api_nd
-from sphconv import particles_nd
+import sphconv.api.nd
+from sphconv.particles import box as particles_nd
 from sphconv.limits import MAX_PARTICLES
-from sphconv.particles import SpacingTooFine
+from sphconv.particles.line import SpacingTooFine
 
 EPS = np.finfo(np.float64).eps
 # The stress layouts (ball, stretched, pinched) have tests of their own:
@@ -101,10 +101,10 @@ def test_count_shape_dtype_and_every_particle_inside_the_box(d, box):
 def test_parameters_are_layout_params_sharing_the_1d_names_and_defaults():
     # A study file names a layout parameter once for every layout (one scene key), so an
     # nD parameter with a 1D name must keep the 1D default; the checks are the 1D ones.
-    one_d = sphconv.particles.layout_param_defaults()
+    one_d = sphconv.particles.line.layout_param_defaults()
     for lay in sphconv.LAYOUTS_ND.values():
         for p in lay.params:
-            assert isinstance(p, sphconv.particles.LayoutParam), (lay.name, p)
+            assert isinstance(p, sphconv.particles.line.LayoutParam), (lay.name, p)
             assert one_d.get(p.name, p.default) == p.default, (lay.name, p.name)
     assert sphconv.LAYOUTS_ND["jittered"].check_params({}) == {"jitter": 0.25, "base": "nodes"}
     assert (sphconv.LAYOUTS_ND["jittered"].params_json(jitter=0.1, base="cells")
@@ -332,23 +332,23 @@ def brute_kernel_sums(x, h, kernel="cubic_spline", kappa=None):
 
 def _has_kernel_sums():
     try:
-        import sphconv.api_nd  # noqa: F401
+        import sphconv.api.nd  # noqa: F401
     except ImportError:
-        return hasattr(sphconv.api, "kernel_sums")
+        return hasattr(sphconv.api.core, "kernel_sums")
     return True
 
 
 @pytest.fixture
 def kernel_sums():
-    """sphconv.api.kernel_sums (until api exports it, sphconv.api_nd's)."""
-    ks = getattr(sphconv.api, "kernel_sums", None)
+    """sphconv.api.core.kernel_sums (until api exports it, sphconv.api.nd's)."""
+    ks = getattr(sphconv.api.core, "kernel_sums", None)
     if ks is None:
-        ks = pytest.importorskip("sphconv.api_nd").kernel_sums
+        ks = pytest.importorskip("sphconv.api.nd").kernel_sums
     return ks
 
 
 def test_shepard_volumes_are_one_over_the_kernel_sum(monkeypatch):
-    # The wiring, with the brute-force sum standing in for sphconv.api_nd.kernel_sums: V_i
+    # The wiring, with the brute-force sum standing in for sphconv.api.nd.kernel_sums: V_i
     # = 1 / sum_j W_ij exactly, the arguments passed through, in 1D, 2D and 3D.
     calls = []
 
@@ -356,7 +356,7 @@ def test_shepard_volumes_are_one_over_the_kernel_sum(monkeypatch):
         calls.append((np.shape(x), h, kernel, kappa))
         return brute_kernel_sums(x, h, kernel, kappa)
 
-    monkeypatch.setattr(sphconv.api_nd, "kernel_sums", fake)
+    monkeypatch.setattr(sphconv.api.nd, "kernel_sums", fake)
     for d, layout, kw in ((1, "jittered", {}), (2, "hex", {"kernel": "quintic_spline"}),
                           (3, "random", {"kappa": 2.5})):
         x, vol = sphconv.make_particles(layout, 0.0, 1.0, 0.25, dim=d, seed=3,
@@ -511,7 +511,7 @@ def test_bad_arguments_raise_value_error_naming_the_problem(args, kwargs, match)
 
 
 # sha256 (first 16 hex digits) of x.tobytes() + volume.tobytes() from make_particles of
-# sphconv/particles.py as it was before issue 13 (commit 35e2ade), seed=3.
+# sphconv/particles/line.py as it was before issue 13 (commit 35e2ade), seed=3.
 OLD_1D = {
     ("nodes", (), (0.0, 2.0, 0.02)): "d3f9bb126d924725",
     ("nodes", (), (0.1, 0.7, 0.2)): "fa65793758f5ea13",

@@ -1,5 +1,5 @@
-"""The stress layouts in 2D and 3D (ball, stretched, pinched: sphconv/particles_nd.py and
-sphconv/particles_stress.py) and the error classes of every layout (``classify``),
+"""The stress layouts in 2D and 3D (ball, stretched, pinched: sphconv/particles/box.py and
+sphconv/particles/stress.py) and the error classes of every layout (``classify``),
 against their docstrings and NOTES-nd.md, "Errors"."""
 from __future__ import annotations
 
@@ -10,9 +10,10 @@ import numpy as np
 import pytest
 
 import sphconv
-from sphconv import particles_nd, particles_stress
+from sphconv.particles import box as particles_nd
+from sphconv.particles import stress as particles_stress
 from sphconv.limits import MAX_PARTICLES
-from sphconv.particles import LAYOUTS, SpacingTooFine
+from sphconv.particles.line import LAYOUTS, SpacingTooFine
 
 ND = particles_nd.LAYOUTS_ND
 # (layout, params) of every stress layout, with the parameters that change the set.
@@ -99,7 +100,7 @@ def test_ball_classify_against_the_distance_to_the_sphere():
         cls = ND["ball"].classify(x, a, b, radius)
         assert cls.dtype == np.int8 and cls.shape == (x.shape[0],)
         gap = 1.0 - np.hypot(x[:, 0] - 1.5, x[:, 1])
-        # a gap within 1e-9 of the radius only touches (sphconv.particles_nd.TOUCH)
+        # a gap within 1e-9 of the radius only touches (sphconv.particles.box.TOUCH)
         assert np.array_equal(cls, (gap < radius - 1e-9 * radius).astype(np.int8)), radius
         assert set(np.unique(cls)) == {0, 1}  # both classes, never edge_corner
     # The box rule would call the particles near (1.5, +-1) face and more: the ball's
@@ -225,7 +226,7 @@ def test_parameter_names_are_one_set_across_dims():
     names = particles_nd.layout_param_defaults_nd()
     assert names["gap"] == LAYOUTS["pinched"].check_params({})["gap"] == 1e-12
     assert names["aspect"] == 4.0 and names["twins"] == "centre"
-    assert list(names)[:4] == list(sphconv.particles.layout_param_defaults())
+    assert list(names)[:4] == list(sphconv.particles.line.layout_param_defaults())
     assert ND["pinched"].params_json(twins="all") == '{"gap": 1e-12, "twins": "all"}'
 
 

@@ -11,10 +11,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from sphconv import plots
+from sphconv.plots import draw as plots
 from sphconv.errors import ConfigError, UserError
-from sphconv.figures import FAIL_COLOUR
-from sphconv.plots import FIGURES, METHOD_STYLES, method_style, plot_results, validate_figure
+from sphconv.plots.figures import FAIL_COLOUR
+from sphconv.plots.draw import FIGURES, METHOD_STYLES, method_style, plot_results, validate_figure
 
 DX = 0.1 * 0.5 ** np.arange(6)
 
@@ -296,7 +296,7 @@ def test_one_panel_of_many_series_grows_the_figure_to_hold_its_legend(many):
 
 
 def test_default_panels_rules():
-    from sphconv.figures import AUTO_PANEL_SERIES, default_panels
+    from sphconv.plots.figures import AUTO_PANEL_SERIES, default_panels
 
     dx = validate_figure("rmse_dx", "k")
     assert default_panels(dx, AUTO_PANEL_SERIES, ["method", "eta"]) == "none"
@@ -315,7 +315,7 @@ def test_log_axes_label_minor_ticks_only_in_a_narrow_view():
     from matplotlib.figure import Figure
     from matplotlib.ticker import NullFormatter
 
-    from sphconv.plot_parts import _tidy_log
+    from sphconv.plots.parts import _tidy_log
 
     ax = Figure().add_subplot()
     ax.set_xscale("log")

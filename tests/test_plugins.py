@@ -14,14 +14,14 @@ import pytest
 from click.testing import CliRunner
 
 import sphconv
-import sphconv.api_nd
+import sphconv.api.nd
 import sphconv.plugin
-import sphconv.store
-from sphconv.cli import main
-from sphconv.config import parse_study
+import sphconv.results.store
+from sphconv.cli.main import main
+from sphconv.config.load import parse_study
 from sphconv.errors import ConfigError
-from sphconv.plugin_pairs import build_pairs
-from sphconv.plugins import entry_point_names, is_spec, source_fingerprint
+from sphconv.plugin.pairs import build_pairs
+from sphconv.plugin.discover import entry_point_names, is_spec, source_fingerprint
 from sphconv.testing import check_method
 from study_runs import as_in_a_new_process
 
@@ -110,7 +110,7 @@ def test_pairs_equal_a_brute_force_neighbour_search(d):
     assert np.allclose(mine, -ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max())
     shepard = np.zeros(prep.n)
     np.add.at(shepard, i_of, p.w / prep.volume[p.j])
-    assert np.allclose(shepard, sphconv.api_nd.kernel_sums(xs, h), rtol=1e-12)
+    assert np.allclose(shepard, sphconv.api.nd.kernel_sums(xs, h), rtol=1e-12)
 
 
 @pytest.mark.parametrize("d", [1, 2])
@@ -184,7 +184,7 @@ def _run(cfg, out):
     r = CliRunner().invoke(main, ["run", str(cfg), "--out", str(out), "-q"],
                            catch_exceptions=False)
     assert r.exit_code == 0, r.output
-    return sphconv.store.read_cases(out)
+    return sphconv.results.store.read_cases(out)
 
 
 @pytest.mark.slow
@@ -297,14 +297,14 @@ def test_verify_method_exits_1_on_a_failing_method_and_2_on_a_bad_name(usermod):
 
 
 def test_a_plugin_refuses_the_1d_policies(usermod):
-    from sphconv.policy import check_policy
+    from sphconv.api.policy import check_policy
 
     assert check_policy("nan", f"{usermod}:numpy_sph_diff") is None
     assert "no 'fallback' policy" in check_policy("fallback", f"{usermod}:numpy_sph_diff")
 
 
 def test_the_plugin_contract_is_in_the_docs():
-    doc = Path(sphconv.plugin.__file__).read_text()
+    doc = Path(sphconv.plugin.contract.__file__).read_text()
     for word in ("degree", "needs", "FLAG_FEW", "NaN", "cell order", "pairs", "Timing"):
         assert word in doc
 
@@ -318,7 +318,7 @@ def test_worker_processes_find_a_method_beside_the_study(tmp_path):
                                   "--executor", "processes", "--jobs", "2"],
                            catch_exceptions=False)
     assert r.exit_code == 0, r.output
-    df = sphconv.store.read_cases(tmp_path / "o")
+    df = sphconv.results.store.read_cases(tmp_path / "o")
     assert (df.status != "failed").all(), df.message.tolist()
     mine = df[df.method != "sph_diff"].set_index("dx").rmse.sort_index()
     ref = df[df.method == "sph_diff"].set_index("dx").rmse.sort_index()
@@ -328,7 +328,7 @@ def test_worker_processes_find_a_method_beside_the_study(tmp_path):
 
 def test_particles_filter_takes_user_names_and_the_file_layout():
     from sphconv.errors import UserError
-    from sphconv.run_options import parse_particles_filter
+    from sphconv.run.options import parse_particles_filter
 
     for text in ("method=mymod:my_method", "method=cspm", "function_name=mymod:wave",
                  "layout=file", "layout=ball", "volumes=shepard"):

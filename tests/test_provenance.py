@@ -1,7 +1,7 @@
 """Provenance names the code that ran: the package's own checkout, never a foreign one.
 
 Each test copies the sphconv package somewhere else and asks, in a fresh interpreter
-importing that copy, what ``sphconv.machine`` records."""
+importing that copy, what ``sphconv.results.machine`` records."""
 from __future__ import annotations
 
 import json
@@ -31,7 +31,7 @@ def _copy_package(dest: Path) -> Path:
 
 
 def _provenance(site: Path) -> dict:
-    code = ("import json, sphconv.machine as m; c, d = m.git_info(); "
+    code = ("import json, sphconv.results.machine as m; c, d = m.git_info(); "
             "print(json.dumps({'file': m.__file__, 'commit': c, 'dirty': d, "
             "'version': m.sphconv_version()}))")
     env = {**os.environ, "PYTHONPATH": str(site)}
@@ -86,13 +86,13 @@ def test_a_checkout_of_sphconv_records_its_commit_and_edits(tmp_path):
 @pytest.mark.skipif(not hasattr(os, "sched_setaffinity"), reason="needs CPU affinity (Linux)")
 def test_the_core_count_is_the_processes_affinity_not_the_machines():
     code = ("import os, json; os.sched_setaffinity(0, {min(os.sched_getaffinity(0))}); "
-            "from sphconv.machine import available_cores; print(available_cores())")
+            "from sphconv.results.machine import available_cores; print(available_cores())")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "1"
 
 
 def test_the_memory_estimate_uses_memavailable(monkeypatch, tmp_path):
-    from sphconv import machine
+    from sphconv.results import machine
 
     meminfo = tmp_path / "meminfo"
     meminfo.write_text("MemTotal:  100 kB\nMemFree:  10 kB\nMemAvailable:  60 kB\n")

@@ -1,8 +1,8 @@
-"""sphconv.stability.stability_matrix on small hand-made case tables: one row per (scene,
+"""sphconv.analysis.stability.stability_matrix on small hand-made case tables: one row per (scene,
 dim) in first-appearance order, the worst status per method with its count."""
 import pandas as pd
 
-from sphconv.stability import stability_matrix
+from sphconv.analysis.stability import stability_matrix
 
 
 def _rows(text):

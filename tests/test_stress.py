@@ -8,7 +8,7 @@ import pytest
 from study_runs import reduced_run
 
 from sphconv.methods import METHODS
-from sphconv.stability import stability_matrix
+from sphconv.analysis.stability import stability_matrix
 from sphconv.statuses import STATUSES
 
 # Whole studies or worker processes: left out by `make test-fast` (tests/conftest.py).

@@ -11,15 +11,15 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from sphconv.schema import SCHEMA_VERSION
+from sphconv.results.schema import SCHEMA_VERSION
 from click.testing import CliRunner
 from study_runs import slow_smoke_config
 
 import sphconv
-from sphconv.cli import main
+from sphconv.cli.main import main
 from sphconv.errors import UserError
-from sphconv.config import load_study
-from sphconv.study import expand
+from sphconv.config.load import load_study
+from sphconv.run.study import expand
 
 SMOKE = "configs/smoke.toml"
 
@@ -118,7 +118,7 @@ def test_config_error_exit_2_names_key(tmp_path):
 
 
 def test_a_failed_case_is_recorded_and_the_run_goes_on(tmp_path, monkeypatch):
-    from sphconv import study as study_mod
+    from sphconv.run import study as study_mod
 
     real = study_mod.evaluate_case
 
@@ -143,7 +143,7 @@ def test_killed_run_resumes_with_every_case_once(tmp_path, sig):
     cfg = slow_smoke_config(tmp_path, 0.06)  # each case ~0.06 s: the kill lands mid-study
     out = tmp_path / "k"
     cache = out / "cache" / "cases.jsonl"
-    exe = [sys.executable, "-m", "sphconv.cli", "run", str(cfg), "--out", str(out), "-q"]
+    exe = [sys.executable, "-m", "sphconv.cli.main", "run", str(cfg), "--out", str(out), "-q"]
     proc = subprocess.Popen(exe, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
     deadline = time.time() + 120
     while time.time() < deadline:
@@ -194,8 +194,8 @@ def test_corrupt_cache_line_is_reported_and_recomputed(tmp_path):
 def test_columns_are_the_schema_in_order(smoke):
     from dataclasses import fields
 
-    from sphconv.schema import CASE_COLUMNS, COLUMNS
-    from sphconv.study import Case
+    from sphconv.results.schema import CASE_COLUMNS, COLUMNS
+    from sphconv.run.study import Case
 
     assert tuple(f.name for f in fields(Case)) == CASE_COLUMNS
     df = pd.read_parquet(smoke / "cases.parquet")
@@ -209,7 +209,7 @@ def test_columns_are_the_schema_in_order(smoke):
 
 
 def test_failed_row_and_result_row_come_from_one_declaration():
-    from sphconv.schema import RESULT_COLUMNS, failed_row, result_row
+    from sphconv.results.schema import RESULT_COLUMNS, failed_row, result_row
 
     row = failed_row(41, 0.1, 2, "RuntimeError: x")
     assert tuple(row) == RESULT_COLUMNS
@@ -223,7 +223,7 @@ def test_failed_row_and_result_row_come_from_one_declaration():
 
 
 def test_code_version_hashes_every_source_file_in_every_subfolder(tmp_path):
-    from sphconv.study import code_version, source_hash
+    from sphconv.run.study import code_version, source_hash
 
     assert code_version() == source_hash(Path(sphconv.__file__).resolve().parent)
     (tmp_path / "pkg").mkdir()
@@ -255,7 +255,7 @@ def test_a_run_into_a_schema_1_folder_rewrites_it(tmp_path):
 
 def test_tables_of_a_newer_schema_are_refused(tmp_path):
     from sphconv.errors import UserError
-    from sphconv.store import read_cases
+    from sphconv.results.store import read_cases
 
     out = tmp_path / "new"
     out.mkdir()
@@ -268,7 +268,7 @@ def test_tables_of_a_newer_schema_are_refused(tmp_path):
 
 
 def test_particles_filter_takes_layout_parameters():
-    from sphconv.runner import _matches, parse_particles_filter
+    from sphconv.run.runner import _matches, parse_particles_filter
 
     rows, _ = expand(load_study("configs/stress.toml"))
     conds = parse_particles_filter("layout=jittered,jitter=0.25,method=rk2")
@@ -281,7 +281,7 @@ def test_particles_filter_takes_layout_parameters():
 def test_series_keys_are_every_case_column_but_resolution_seed_and_function_parts():
     # SERIES_KEYS is written out (its order orders the points tables); a case column
     # added to the schema must join it, or series would silently merge across it.
-    from sphconv.schema import CASE_COLUMNS, SERIES_KEYS
+    from sphconv.results.schema import CASE_COLUMNS, SERIES_KEYS
 
     left_out = {"dx", "seed", "function_name", "function_params"}
     assert set(SERIES_KEYS) == {"scene", *CASE_COLUMNS} - left_out

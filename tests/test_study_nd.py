@@ -11,13 +11,13 @@ import pytest
 from click.testing import CliRunner
 from reference_nd import error_classes
 
-from sphconv.cli import main
-from sphconv.config import parse_study
+from sphconv.cli.main import main
+from sphconv.config.load import parse_study
 from sphconv.errors import ConfigError
-from sphconv.norms import _gradient_integral, error_norms, particle_errors, rms
-from sphconv.schema import COLUMNS, SCHEMA_VERSION, upgrade
-from sphconv.sizes import bytes_per_particle, memory_estimate
-from sphconv.study import expand
+from sphconv.run.norms import _gradient_integral, error_norms, particle_errors, rms
+from sphconv.results.schema import COLUMNS, SCHEMA_VERSION, upgrade
+from sphconv.config.sizes import bytes_per_particle, memory_estimate
+from sphconv.run.study import expand
 
 HEAD = '[study]\nname = "t"\n'
 
@@ -95,9 +95,9 @@ def test_defaults_check_an_nd_domain_and_volumes():
 
 
 def _old_1d_norms(grad, exact, interior):
-    """The 1D norms exactly as sphconv.study computed them before 2D and 3D (git show
-    ddfa345:sphconv/study.py, evaluate_case)."""
-    from sphconv.norms import rms as _rms
+    """The 1D norms exactly as sphconv.run.study computed them before 2D and 3D (git show
+    ddfa345:sphconv/run/study.py, evaluate_case)."""
+    from sphconv.run.norms import rms as _rms
     err = grad - exact
     finite = np.isfinite(grad)
     return dict(rmse=_rms(err), rmse_finite=_rms(err[finite]),
@@ -167,7 +167,7 @@ def test_the_roundoff_floor_is_eps_max_f_times_the_lattice_sum_of_grad_w(dim, ka
     of 4 dx, kappa overrides included: the s^(1-d) factor); the lattice sum at the
     centre approximates the integral to O((dx/h)^2): 2e-2 (measured below 5e-4)."""
     import sphconv
-    from sphconv.norms import roundoff_floor
+    from sphconv.run.norms import roundoff_floor
 
     dx, h = 0.25, 1.0
     x, vol = sphconv.make_particles("nodes", -4.0, 4.0, dx, dim=dim)
@@ -302,7 +302,7 @@ def test_lattice_classes_are_symmetric_when_the_support_is_a_whole_number_of_dx(
     """kappa eta = 6 on nodes of [0, 2]^2 at dx = 0.1: the particles 6 dx from a face only
     touch it, at the low face and at the high one alike: 9 x 9 interior particles."""
     import sphconv
-    from sphconv.particles_nd import layout_for
+    from sphconv.particles.box import layout_for
 
     x, _ = sphconv.make_particles("nodes", 0.0, 2.0, 0.1, dim=2)
     cls = layout_for("nodes", 2).classify(x, (0.0, 0.0), (2.0, 2.0), 2.0 * 3.0 * 0.1)

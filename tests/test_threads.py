@@ -1,5 +1,5 @@
 """Threads where they pay (sphconv.threads), compile notes (sphconv.compilenote), the
-progress display (sphconv.progress) and which stream the command line writes to."""
+progress display (sphconv.run.progress) and which stream the command line writes to."""
 from __future__ import annotations
 
 import io
@@ -12,8 +12,8 @@ from click.testing import CliRunner
 
 import sphconv
 from sphconv import compilenote
-from sphconv.cli import main
-from sphconv.progress import Progress, format_duration
+from sphconv.cli.main import main
+from sphconv.run.progress import Progress, format_duration
 from sphconv.threads import CHUNK, PAIR_NS, PARALLEL_MIN_S, limit_threads, threads_for
 
 SMOKE = "configs/smoke.toml"
@@ -60,20 +60,20 @@ def test_limit_threads_restores_the_count():
 def test_the_bound_call_records_and_uses_its_thread_count():
     x, vol = sphconv.make_particles("cells", 0.0, 1.0, 1.0 / 64)
     prep = sphconv.prepare(x, vol, 3.0 / 64)
-    call, res = sphconv.api.bind("rk2", prep, np.sin(x))
+    call, res = sphconv.api.core.bind("rk2", prep, np.sin(x))
     assert call.threads == threads_for("rk2", prep.n, prep.neighbours.n_pairs) == 1
     seen = []
-    real = sphconv.api._run
+    real = sphconv.api.core._run
 
     def spy(*a):
         seen.append(numba.get_num_threads())
         return real(*a)
 
-    sphconv.api._run = spy
+    sphconv.api.core._run = spy
     try:
         call()
     finally:
-        sphconv.api._run = real
+        sphconv.api.core._run = real
     assert seen == [1]  # ran serially although Numba has more threads
     assert numba.get_num_threads() == numba.config.NUMBA_NUM_THREADS  # and restored
 

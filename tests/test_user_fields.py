@@ -10,19 +10,19 @@ import pytest
 from click.testing import CliRunner
 
 import sphconv
-from sphconv.cli import main
-from sphconv.config import parse_study
+from sphconv.cli.main import main
+from sphconv.config.load import parse_study
 from sphconv.errors import ConfigError
-from sphconv.fields import make_field
-from sphconv.study import expand
-from sphconv.user_fields import RTOL, check_function
+from sphconv.fields.registry import make_field
+from sphconv.run.study import expand
+from sphconv.fields.user import RTOL, check_function
 
 # Each test writes its module under a name of its own: Python caches imported modules.
 FUNCS = '''
 import numpy as np
 
 def quad(x, c0=0.0, c1=1.0, c2=1.0):
-    # the operations of the built-in poly's Horner loop, in its order (sphconv.fields._poly)
+    # the operations of the built-in poly's Horner loop, in its order (sphconv.fields.registry._poly)
     f = (c2 * x + c1) * x + c0
     d = c2 * x + (c2 * x + c1)
     return f, d
@@ -206,7 +206,7 @@ def test_each_component_is_checked_on_its_own_scale(mod):
 def test_editing_a_user_function_recomputes_its_cases(tmp_path):
     from study_runs import as_in_a_new_process
 
-    from sphconv.store import read_cases
+    from sphconv.results.store import read_cases
 
     name = "ufields_edit_recompute"
     (tmp_path / f"{name}.py").write_text(FUNCS)  # beside the study file

@@ -35,7 +35,7 @@ Selections
 ----------
 ``select`` is a table of series keys (function, function_name, method, kernel, kappa,
 eta, layout, the layout parameters jitter, ratio, base and gap (named so also where the
-tables hold them in one ``layout_params`` column; see :mod:`sphconv.series`), volumes,
+tables hold them in one ``layout_params`` column; see :mod:`sphconv.analysis.series`), volumes,
 a, b, cond_limit, singular, seed); each value is a scalar or a list of allowed values.  Numbers match to a relative 1e-9, strings exactly.  A
 missing ``select`` takes every case of the scene.  ``column`` picks the error column
 (rmse, rmse_finite, rmse_interior, max_error, l1; default rmse).  ``dx`` restricts the
@@ -155,7 +155,7 @@ Examples (one per kind)::
 """
 from __future__ import annotations
 
-from .schema import KINDS, SELECT_KEYS, STATUSES, validate_expectation
+from sphconv.claims.schema import KINDS, SELECT_KEYS, STATUSES, validate_expectation
 
 __all__ = ["KINDS", "STATUSES", "SELECT_KEYS", "validate_expectation", "evaluate", "check",
            "format_check", "markdown_report"]

@@ -1,5 +1,5 @@
 """The claim kind ``cheapest``: which value of ``across`` reaches an error target most
-cheaply (the verdict behind a line of ``cheapest.md``, see :mod:`sphconv.cheapest`).
+cheaply (the verdict behind a line of ``cheapest.md``, see :mod:`sphconv.analysis.cheapest`).
 
 ``_k_cheapest(e, d)`` follows the contract of the kinds (claims/kinds.py): ``e`` the
 normalised expectation, ``d`` the scene's ``{"cases", "points", "slopes"}`` tables;
@@ -24,14 +24,14 @@ import math
 import numpy as np
 import pandas as pd
 
-from ..cheapest import _fmt_time, _time_mark
-from ..statuses import BROKEN_STATUSES
-from ..util import fmt_value as fmt
-from .select import describe, join, match, points_of, statuses, varying
+from sphconv.analysis.cheapest import _fmt_time, _time_mark
+from sphconv.statuses import BROKEN_STATUSES
+from sphconv.util import fmt_value as fmt
+from sphconv.claims.select import describe, join, match, points_of, statuses, varying
 
 __all__ = ["UNRELIABLE"]
 
-#: What each time mark of sphconv.cheapest says about a ranking, in a verdict's words.
+#: What each time mark of sphconv.analysis.cheapest says about a ranking, in a verdict's words.
 UNRELIABLE = {
     "*": "ranking unreliable: the winner's timing is unstable (IQR > 20% of median)",
     "~": "ranking unreliable: the runner-up's fastest sample is no slower than the "

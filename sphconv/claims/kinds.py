@@ -14,15 +14,15 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ..analysis import analyse
-from ..schema import ERROR_COLUMNS
-from ..store import read_cases, read_manifest
-from ..series import expand_layout_params
-from ..statuses import BROKEN_STATUSES
-from ..util import fmt_value as fmt
-from .cheapest import _k_cheapest
-from .schema import KINDS, SLOPE_QUANTITIES, validate_expectation
-from .select import (case_rows, describe, dx_text, dxkey, fit, groups, join, match,
+from sphconv.analysis.slopes import analyse
+from sphconv.results.schema import ERROR_COLUMNS
+from sphconv.results.store import read_cases, read_manifest
+from sphconv.analysis.series import expand_layout_params
+from sphconv.statuses import BROKEN_STATUSES
+from sphconv.util import fmt_value as fmt
+from sphconv.claims.cheapest import _k_cheapest
+from sphconv.claims.schema import KINDS, SLOPE_QUANTITIES, validate_expectation
+from sphconv.claims.select import (case_rows, describe, dx_text, dxkey, fit, groups, join, match,
                      points_of, qvalue, slope_text, slopes_of, statuses, varying)
 
 __all__ = ["CHECKS", "COLUMNS", "evaluate", "check"]

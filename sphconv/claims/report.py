@@ -5,7 +5,7 @@ import textwrap
 
 import pandas as pd
 
-from .schema import STATUSES
+from sphconv.claims.schema import STATUSES
 
 __all__ = ["format_check", "markdown_report"]
 

@@ -7,17 +7,17 @@ in the docstring of :mod:`sphconv.claims`.
 """
 from __future__ import annotations
 
-from ..schema import ERROR_COLUMNS
-from ..series import reader_keys
-from ..statuses import CLAIM_STATUSES
-from ..validate import boolean, check_keys, choice, fail, is_number, number, pair, string
+from sphconv.results.schema import ERROR_COLUMNS
+from sphconv.analysis.series import reader_keys
+from sphconv.statuses import CLAIM_STATUSES
+from sphconv.config.validate import boolean, check_keys, choice, fail, is_number, number, pair, string
 
 __all__ = ["KINDS", "STATUSES", "SELECT_KEYS", "GROUP_KEYS", "QUANTITIES", "SLOPE_QUANTITIES",
            "validate_expectation"]
 
 STATUSES = CLAIM_STATUSES
 #: Keys a selection may name: the series keys (layout parameters by name, see
-#: sphconv.series) and two that vary within a series.
+#: sphconv.analysis.series) and two that vary within a series.
 SELECT_KEYS = reader_keys() + ("function_name", "seed")
 #: Keys that tell series apart (``across``, ``by``, the groups of agree and best).
 GROUP_KEYS = reader_keys()

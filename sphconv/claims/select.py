@@ -1,7 +1,7 @@
 """Selections and the small texts of a verdict, shared by the kinds (claims/kinds.py).
 
 ``d`` below is the data of one scene: ``{"cases", "points", "slopes"}`` tables (the
-last two from :func:`sphconv.analysis.analyse`); ``e`` is a normalised expectation.
+last two from :func:`sphconv.analysis.slopes.analyse`); ``e`` is a normalised expectation.
 """
 from __future__ import annotations
 
@@ -10,10 +10,10 @@ import math
 import numpy as np
 import pandas as pd
 
-from ..schema import ERROR_COLUMNS
-from ..util import fmt_value as fmt
-from ..validate import is_number
-from .schema import GROUP_KEYS
+from sphconv.results.schema import ERROR_COLUMNS
+from sphconv.util import fmt_value as fmt
+from sphconv.config.validate import is_number
+from sphconv.claims.schema import GROUP_KEYS
 
 _RTOL = 1e-9  # numbers in a selection match to this relative tolerance (dx = 0.1 * 0.5**k)
 

@@ -19,7 +19,7 @@ and ``Method.dims`` say which engine runs a method and where).
 """
 from __future__ import annotations
 
-from ..statuses import FLAG_NAMES
-from .registry import MAX_ORDER, METHODS, Method, get_method
+from sphconv.statuses import FLAG_NAMES
+from sphconv.methods.registry import MAX_ORDER, METHODS, Method, get_method
 
 __all__ = ["Method", "METHODS", "get_method", "FLAG_NAMES", "MAX_ORDER"]

@@ -41,7 +41,7 @@ from __future__ import annotations
 import numpy as np
 from numba import int64, uint64
 
-from .._jit import jit
+from sphconv._jit import jit
 
 __all__ = ["dense_index", "norm1", "cholesky", "forward", "backward", "solve", "inverse"]
 

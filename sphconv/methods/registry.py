@@ -21,7 +21,7 @@ A method is one jitted routine plus the facts the rest of sphconv relies on (its
    * ``grad, cond``: float64, shape ``(N,)``, and ``flag``: int8, shape ``(N,)``:
      outputs, every element written.
 
-   The API (``sphconv.api``) validates everything before the call; a routine checks
+   The API (``sphconv.api.core``) validates everything before the call; a routine checks
    nothing of its inputs.
 
    The cells engine's routine (``nd_routine``, any d = 1, 2, 3) takes
@@ -32,7 +32,7 @@ A method is one jitted routine plus the facts the rest of sphconv relies on (its
    d ints) and ``perm`` (its ``order``) from ``sphconv.neighbours.cells.CellList``;
    ``tabs`` the monomial tables ``cells_rk.rk_tables(d, order)``; outputs ``grad``
    (N, m, d), ``cond``, ``flag`` (N,) written at ``perm[i]``, the caller's order
-   (``sphconv.methods.cells``).
+   (``sphconv.methods.cells.engine``).
 2. **Scaled offsets.**  Moments are built in ``s = (x_i - x_j) / h``, so every matrix
    is O(1) whatever dx and eta are; singularity is judged by the scaled condition
    number, never by an absolute threshold (scaling x, vol and h by a power of two
@@ -62,7 +62,7 @@ A method is one jitted routine plus the facts the rest of sphconv relies on (its
    are chunked: IEEE arithmetic with fastmath off (``sphconv._jit``), every particle's
    terms summed in a fixed order.
 9. **Engine and dimensions.**  ``engine`` names the machinery that runs ``routine``
-   (``"line"``: ``sphconv.methods.line``, sorted 1D windows; ``"cells"`` for a method
+   (``"line"``: ``sphconv.methods.line.engine``, sorted 1D windows; ``"cells"`` for a method
    with no line routine), ``nd_routine`` the cells engine's routine and ``dims`` the
    spatial dimensions the method accepts.  In 1D the line routine is the fast path;
    the cells routine runs there too (x of shape (N, 1)), a free cross-check.
@@ -78,12 +78,12 @@ from dataclasses import dataclass
 
 from math import comb
 
-from .cells_plain import cgck_nd, kgc_nd, sph_diff_nd, sph_nd
-from .cells_rk import rk_ig_nd, rk_nd
-from .line_closed import rk1_routine, rk2_routine
-from .line_plain import cgck_routine, kgc_routine, sph_diff_routine, sph_routine
-from ..util import lookup
-from .line_rkp import rkp_routine
+from sphconv.methods.cells.plain import cgck_nd, kgc_nd, sph_diff_nd, sph_nd
+from sphconv.methods.cells.rk import rk_ig_nd, rk_nd
+from sphconv.methods.line.closed import rk1_routine, rk2_routine
+from sphconv.methods.line.plain import cgck_routine, kgc_routine, sph_diff_routine, sph_routine
+from sphconv.util import lookup
+from sphconv.methods.line.rkp import rkp_routine
 
 __all__ = ["Method", "METHODS", "get_method", "MAX_ORDER"]
 
@@ -114,9 +114,9 @@ class Method:
     form: str
     #: Spatial dimensions the method accepts (rule 9).
     dims: tuple = (1, 2, 3)
-    #: The engine of ``routine``: ``"line"``, the 1D sweep of ``sphconv.methods.line``.
+    #: The engine of ``routine``: ``"line"``, the 1D sweep of ``sphconv.methods.line.engine``.
     engine: str = "line"
-    #: The cells engine's routine (``sphconv.methods.cells``: any d, x of shape (N, d)).
+    #: The cells engine's routine (``sphconv.methods.cells.engine``: any d, x of shape (N, d)).
     nd_routine: object = None
     #: What its minimum neighbour count grows with in d dimensions: ``"one"``,
     #: ``"linear"`` (d + 1: a d x d correction) or ``"basis"`` (C(order + d, d)).
@@ -175,7 +175,7 @@ def get_method(name: str) -> Method:
     the entry-point group ``sphconv.methods``); ValueError names the allowed ones, or
     what is wrong with the user's."""
     if isinstance(name, str) and name not in METHODS:
-        from ..plugin_run import find_method
+        from sphconv.plugin.run import find_method
 
         try:
             return find_method(name)

@@ -17,7 +17,7 @@ branches on values.
 """
 from __future__ import annotations
 
-from .._jit import jit
+from sphconv._jit import jit
 
 __all__ = ["lu", "lu_solve", "cholesky", "chol_solve", "norm1", "inverse_norm1_lu",
            "inverse_norm1_chol"]

@@ -10,7 +10,7 @@ example ``_windows``) with ``importlib.import_module("sphconv.neighbours.windows
 """
 from __future__ import annotations
 
-from .windows import windows, windows_and_pairs
-from .cells import CellList, stencil_runs
+from sphconv.neighbours.windows import windows, windows_and_pairs
+from sphconv.neighbours.cells import CellList, stencil_runs
 
 __all__ = ["windows", "windows_and_pairs", "CellList", "stencil_runs"]

@@ -56,7 +56,7 @@ from functools import cached_property
 import numpy as np
 from numba import prange
 
-from .._jit import jit
+from sphconv._jit import jit
 
 __all__ = ["CellList", "stencil_runs", "cell_coords", "distance", "grid_for"]
 

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._jit import jit
+from sphconv._jit import jit
 
 __all__ = ["windows", "windows_and_pairs"]
 

@@ -1,0 +1,106 @@
+"""What to do with particles whose correction is singular or ill-conditioned.
+
+Contract
+--------
+``POLICIES``:
+
+* ``nan``       (default) the gradient stays NaN there and is counted;
+* ``fallback``  the particle takes the gradient of the next lower-order method
+                (``FALLBACK``: rk_p -> rk_{p-1} ... -> rk0, kgc -> sph_diff,
+                cgck -> rk0), repeated until it is finite; counted, and the
+                methods used are recorded;
+* ``lstsq``     reproducing kernels only: the minimum-norm least-squares solution
+                of the moment system, singular values below ``s_max / cond_limit``
+                dropped; counted.
+
+``apply_policy(policy, method, prepared, f, cond_limit, res)`` changes
+``res.grad`` in place at flagged particles and returns ``(n_fixed, used)``;
+``res.flag`` keeps the original flags so the singular count stays visible.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from sphconv.api.core import Prepared, evaluate_into
+from sphconv.methods import METHODS, get_method
+
+__all__ = ["POLICIES", "FALLBACK", "apply_policy", "check_policy"]
+
+POLICIES = ("nan", "fallback", "lstsq")
+FALLBACK = {"kgc": "sph_diff", "cgck": "rk0", "rk1": "rk0", "rk2": "rk1",
+            "rk1_solve": "rk0", "rk2_solve": "rk1_solve", "rk3": "rk2"}
+FALLBACK.update({f"rk{p}": f"rk{p - 1}" for p in range(4, 7)})
+
+
+def check_policy(policy: str, method: str) -> str | None:
+    """Return None if ``policy`` applies to ``method``, else the reason it does not."""
+    if policy not in POLICIES:
+        return f"unknown singular policy {policy!r}; allowed: {', '.join(POLICIES)}"
+    if policy != "nan" and method not in METHODS:
+        return (f"a user's method ({method!r}) has no {policy!r} policy (its chain and "
+                f"solves are built for the registry's methods); flagged particles stay NaN")
+    if policy == "lstsq" and (not get_method(method).name.startswith("rk")
+                              or get_method(method).routine is None):
+        return (f"the 'lstsq' policy needs a reproducing kernel rk_p on the line engine, "
+                f"not {method!r}")
+    return None
+
+
+def apply_policy(policy, method, prepared: Prepared, f, cond_limit, res):
+    """Apply ``policy`` to the flagged particles of ``res`` (``method`` on ``prepared``, field
+    ``f`` of shape (n,), already validated); return ``(n_fixed, used)`` (module docstring)."""
+    bad = res.flag != 0
+    if policy == "nan" or not bad.any():
+        return 0, ""
+    if policy == "fallback":
+        return _fallback(method, prepared, f, cond_limit, res, bad)
+    if policy == "lstsq":
+        order = METHODS[method].order
+        for i in np.flatnonzero(bad):
+            res.grad[i] = _lstsq_gradient(prepared, f, order, cond_limit, int(i))
+        return int(np.count_nonzero(bad & np.isfinite(res.grad))), "lstsq"
+    raise ValueError(check_policy(policy, method))
+
+
+def _fallback(method, prepared, f, cond_limit, res, bad):
+    """Fill ``bad`` particles from the ``FALLBACK`` chain until finite; ``(n_fixed, used)``."""
+    used, name = [], method
+    f = np.ascontiguousarray(f, dtype=np.float64)  # no copy for a float64 field
+    todo = bad.copy()
+    while todo.any() and name in FALLBACK:
+        name = FALLBACK[name]
+        sub = prepared.new_result()
+        evaluate_into(prepared, METHODS[name], f, cond_limit, sub)
+        take = todo & (sub.flag == 0)
+        res.grad[take] = sub.grad[take]
+        todo &= ~take
+        used.append(name)
+    return int(np.count_nonzero(bad & ~todo)), ",".join(used)
+
+
+def _lstsq_gradient(prepared: Prepared, f, p, cond_limit, i):
+    """Minimum-norm reproducing-kernel gradient at particle i (slow, for few particles)."""
+    x, vol, h, kern = prepared.x, prepared.volume, prepared.h, prepared.kernel
+    qscale, norm = prepared.qscale, prepared.norm
+    j = np.arange(prepared.neighbours.lo[i], prepared.neighbours.hi[i])
+    s = (x[i] - x[j]) / h
+    q = np.abs(s) * qscale
+    w = np.array([kern.w(v) for v in q])
+    dw = np.array([kern.dw(v) for v in q])
+    a = vol[j] / h * norm * w
+    b = vol[j] / h * norm * qscale * dw * np.sign(s)
+    n = p + 1
+    powers = s[None, :] ** np.arange(2 * n - 1)[:, None]
+    mom = powers @ a
+    dmom = powers @ b
+    k = np.add.outer(np.arange(n), np.arange(n))
+    mat = mom[k]
+    tmat = dmom[k] + np.where(k > 0, k * mom[np.maximum(k - 1, 0)], 0.0)
+    pinv = np.linalg.pinv(mat, rcond=1.0 / cond_limit)
+    c = pinv[:, 0]
+    dc = -pinv @ (tmat @ c)
+    fm = powers[:n] @ (f[j] * a)
+    gm = powers[:n] @ (f[j] * b)
+    ks = np.arange(n)
+    hg = c @ gm + dc @ fm + (c[1:] * ks[1:]) @ fm[:-1]
+    return hg / h
