@@ -149,21 +149,24 @@ def test_every_write_of_the_readme_update_fails_cleanly(tmp_path, capsys):
     repo = tmp_path / "repo"
     (repo / "results" / "stress").mkdir(parents=True)
     (repo / "results" / "stress" / "stability.md").write_text("| new |\n")
+    (repo / "docs").mkdir()
+    (repo / "README.md").write_text("intro\n")  # the splicer runs at a repository's root
+    page = repo / "docs" / "stability.md"  # the page that holds the stability block
     text = "intro\n<!-- BEGIN stability -->\nold\n<!-- END stability -->\n"
-    (repo / "README.md").write_text(text)
+    page.write_text(text)
     with WriteFaults(repo).count() as faults:
         readme.main([str(repo)])
     events = list(faults.events)
-    assert [target_of(p).name for _, p in events] == ["README.md", "README.md"]
-    (repo / "README.md").write_text(text)
+    assert [target_of(p).name for _, p in events] == ["stability.md", "stability.md"]
+    page.write_text(text)
     capsys.readouterr()
     for k, code in enumerate((errno.ENOSPC, errno.EROFS)):
         with WriteFaults(repo).fail(k, code), pytest.raises(SystemExit) as exit_:
             readme.main([str(repo)])
         assert exit_.value.code == 3
         err = capsys.readouterr().err
-        assert f"cannot write {repo / 'README.md'}" in err and os.strerror(code) in err
-        assert (repo / "README.md").read_text() == text and leftovers(repo) == []
+        assert f"cannot write {page}" in err and os.strerror(code) in err
+        assert page.read_text() == text and leftovers(repo) == []
 
 
 # ------------------------------------------------------------------ the cache's lines
