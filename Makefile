@@ -4,6 +4,7 @@ PYTHON ?= python3
 VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-stamp
+DOCS_STAMP := $(VENV)/.docs-stamp
 # The core reference tests, also run as plain Python (NUMBA_DISABLE_JIT=1) so the
 # pure-Python path of every jitted routine is checked too (RuntimeWarnings of the
 # expected NaN paths are silenced: jitted code, with NumPy's error model, emits none).
@@ -11,7 +12,7 @@ NOJIT_TESTS ?= tests/test_reference.py tests/test_kernels.py tests/test_neighbou
                tests/test_cells.py tests/test_kernels_nd.py \
                tests/test_linalg.py tests/test_basis.py tests/test_methods.py
 
-.PHONY: install test test-fast test-nojit wheel-check example paper paper-nd stress bench clean
+.PHONY: install test test-fast test-nojit wheel-check example paper paper-nd stress bench docs clean
 
 # sphconv itself (editable, with the test extras) and the worked plugin example
 # examples/cspm (its methods cspm and cspm_numpy, which the tests verify and run).
@@ -121,10 +122,21 @@ bench: $(STAMP)
 	$(BIN)/python -m benchmarks.run
 	$(BIN)/python -m sphconv.readme
 
+# The documentation as a website (docs/conf.py: the Markdown pages of docs/ and the API
+# reference), into docs/_build/html; any warning fails it (-W; -n: every reference must
+# resolve, a broken internal link included). The docs extra is installed once.
+$(DOCS_STAMP): $(STAMP) pyproject.toml
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check -e '.[docs]'
+	touch $(DOCS_STAMP)
+
+docs: $(DOCS_STAMP)
+	$(BIN)/python -m sphinx -b html -W --keep-going -n -q docs docs/_build/html
+	@echo "docs: docs/_build/html/index.html"
+
 # Removes the environment, the scratch results and Numba's compiled cache (the *.nbi
 # index and *.nbc code files beside the sources, and NUMBA_CACHE_DIR if it is set).
 clean:
-	rm -rf $(VENV) results/smoke results/paper-quick results/bench/quick .pytest_cache .hypothesis
+	rm -rf $(VENV) results/smoke results/paper-quick results/bench/quick .pytest_cache .hypothesis docs/_build
 	find sphconv benchmarks tests -name '*.nbi' -delete -o -name '*.nbc' -delete
 	find sphconv benchmarks tests -name __pycache__ -type d -empty -delete
 	$(if $(NUMBA_CACHE_DIR),find "$(NUMBA_CACHE_DIR)" -name "*.nbi" -delete -o -name "*.nbc" -delete)

@@ -103,3 +103,23 @@ def test_docs_cite_nothing_outside_the_repository():
         text = path.read_text()
         for bad in ("../shared", "NOTES-nd", "NOTES-operators", "NOTES.md", "/work/", "/home/"):
             assert bad not in text, f"{path.name} cites {bad!r}, outside the repository"
+
+
+def _slug(heading):
+    """The anchor GitHub (and myst-parser's myst_heading_anchors) gives a heading."""
+    s = re.sub(r"[^\w\- ]", "", heading.strip().lower())
+    return s.replace(" ", "-")
+
+
+def test_readme_links_into_docs_resolve():
+    """The docs pages' own links are checked by the Sphinx build (`make docs`, -W); the
+    README is not part of the site, so its links are checked here."""
+    text = (ROOT / README).read_text()
+    links = re.findall(r"\]\(((?:docs/)?[\w./-]+\.md)(?:#([\w-]+))?\)", text)
+    assert links
+    for rel, anchor in links:
+        path = ROOT / rel
+        assert path.exists(), f"README.md links to {rel}, which does not exist"
+        if anchor:
+            raw = [m.group(1) for m in re.finditer(r"^#+ (.*)$", path.read_text(), re.M)]
+            assert anchor in {_slug(h) for h in raw}, f"README.md: no heading #{anchor} in {rel}"
