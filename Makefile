@@ -12,7 +12,7 @@ NOJIT_TESTS ?= tests/test_reference.py tests/test_kernels.py tests/test_neighbou
                tests/test_cells.py tests/test_kernels_nd.py \
                tests/test_linalg.py tests/test_basis.py tests/test_methods.py
 
-.PHONY: install test test-fast test-nojit wheel-check example paper paper-nd stress bench docs clean
+.PHONY: install test test-fast test-nojit wheel-check lint example paper paper-nd stress bench docs clean
 
 # sphconv itself (editable, with the test extras) and the worked plugin example
 # examples/cspm (its methods cspm and cspm_numpy, which the tests verify and run).
@@ -25,9 +25,16 @@ install: $(STAMP)
 
 # The full suite (what CI runs), then the core tests without the JIT.
 test: $(STAMP)
+	$(MAKE) --no-print-directory lint
 	$(BIN)/python -m pytest -q --durations=25
 	$(MAKE) --no-print-directory wheel-check
 	$(MAKE) --no-print-directory test-nojit
+	$(MAKE) --no-print-directory docs
+
+# ruff, configured in pyproject.toml ([tool.ruff]), over the package, tests, benchmarks,
+# tools and the example plugin.
+lint: $(STAMP)
+	$(BIN)/python -m ruff check sphconv tests benchmarks tools examples
 
 # The edit loop: unit tests only (no whole studies, no worker processes).
 test-fast: $(STAMP)
