@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import difflib
+import math
 
 import numpy as np
 
@@ -74,6 +75,21 @@ def fmt_value(v, digits: int = 6) -> str:
         return f"{float(v):.{digits}g}"
     return str(v)
 
+
+
+def fmt_time(t: float) -> str:
+    """A duration in seconds as the tables print it: three significant digits in the
+    largest unit it reaches (s, ms, us, else ns), ``"-"`` when not finite.
+
+    E.g. ``fmt_time(0.0123)`` -> ``"12.3 ms"``, ``fmt_time(float("nan"))`` -> ``"-"``.
+    The one time formatter of cheapest.md, methods.md and the claims' verdicts.
+    """
+    if not math.isfinite(t):
+        return "-"
+    for unit, scale in (("s", 1.0), ("ms", 1e-3), ("us", 1e-6)):
+        if t >= scale:
+            return f"{t / scale:.3g} {unit}"
+    return f"{t * 1e9:.3g} ns"
 
 def lookup(registry: dict, name, what: str):
     """``registry[name]``, or ValueError with :func:`unknown_name`'s message (the closest

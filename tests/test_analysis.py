@@ -9,11 +9,12 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from sphconv.analysis import slopes as analysis
 from sphconv.analysis.cheapest import cheapest_table
-from sphconv.analysis.slopes import (analyse, fit_loglog, fit_points, slopes,
-                              t_quantile, work_precision, write_slopes)
-from sphconv.statuses import worst_status
+from sphconv.analysis.slopes import MIN_FIT_POINTS, analyse, fit_points, slopes, write_slopes
+from sphconv.analysis.stats import fit_loglog, t_quantile
+from sphconv.analysis.write import write_analysis
+from sphconv.results.schema import ERROR_COLUMNS
+from sphconv.statuses import ROUNDOFF_FACTOR, worst_status
 from sphconv.results.store import read_cases
 
 DX = 0.1 * 0.5 ** np.arange(10)  # the paper's ladder: 0.1 halved nine times
@@ -112,7 +113,7 @@ def test_round_off_points_are_left_out_and_the_slope_survives():
     v = dx ** 2 + 2.0 * floor        # truncation plus round-off at twice the floor
     s = one(slopes(pd.DataFrame(rows(v, dx=dx, floor=floor))))
     pts = fit_points(pd.DataFrame(rows(v, dx=dx, floor=floor))).sort_values("dx")
-    within = v <= analysis.ROUNDOFF_FACTOR * floor
+    within = v <= ROUNDOFF_FACTOR * floor
     assert within.sum() >= 2
     by_dx = dict(zip(pts["dx"], pts["mark"]))
     assert all(by_dx[d] == "roundoff" for d in dx[within])
@@ -172,7 +173,7 @@ def test_noise_within_tolerance_does_not_trim():
 def test_trimming_keeps_at_least_three_points():
     v = DX ** np.linspace(0.5, 3.0, DX.size)  # local slope drifts everywhere
     s = one(slopes(pd.DataFrame(rows(v))))
-    assert s["n_points"] >= analysis.MIN_FIT_POINTS
+    assert s["n_points"] >= MIN_FIT_POINTS
 
 
 def test_singular_case_gives_no_slope_and_a_reason():
@@ -238,8 +239,8 @@ def test_series_split_by_every_key_and_nan_keys_group_together():
 
 def test_analyse_covers_every_error_column():
     points, sl = analyse(pd.DataFrame(rows(DX ** 2)))
-    assert set(sl["column"]) == set(analysis.ERROR_COLUMNS)
-    assert set(points["column"]) == set(analysis.ERROR_COLUMNS)
+    assert set(sl["column"]) == set(ERROR_COLUMNS)
+    assert set(points["column"]) == set(ERROR_COLUMNS)
 
 
 # ------------------------------------------------------------------ work precision
@@ -255,14 +256,14 @@ def test_pareto_front_on_a_constructed_set():
     for i, (name, (t, v)) in enumerate(pts.items()):
         cases += rows([v], method=name, dx=[0.1], time=[t],
                       status=["singular" if name == "F" else "ok"])
-    wp = work_precision(pd.DataFrame(cases)).set_index("method")
+    wp = fit_points(pd.DataFrame(cases)).set_index("method")
     assert set(wp.index[wp["on_front"]]) == {"A", "B", "D"}
 
 
 def test_pareto_front_is_per_scene():
     cases = (rows([1.0], method="kgc", dx=[0.1], time=[1.0], scene="s1")
              + rows([0.1], method="rk2", dx=[0.1], time=[0.5], scene="s2"))
-    wp = work_precision(pd.DataFrame(cases))
+    wp = fit_points(pd.DataFrame(cases))
     assert wp["on_front"].all()  # each is alone in its scene
 
 
@@ -304,7 +305,7 @@ def test_write_slopes_round_trips(tmp_path):
     rmse = back[back["column"] == "rmse"].set_index("method")["slope"]
     assert rmse["kgc"] == pytest.approx(2.0) and rmse["rk2"] == pytest.approx(4.0)
     assert len(csv) == len(back)
-    written = analysis.write_analysis(tmp_path)
+    written = write_analysis(tmp_path)
     assert (tmp_path / "cheapest.md").read_text().startswith("| scene |")
     assert tmp_path / "cheapest.md" in written
 

@@ -17,7 +17,8 @@ import pytest
 from click.testing import CliRunner
 from faults import WriteFaults, assert_no_traceback, leftovers
 
-from sphconv.cli.main import CLAIM_COLUMNS, _json_value, main
+from sphconv.cli.common import json_value
+from sphconv.cli.main import CLAIM_COLUMNS, main
 
 DX = 0.1 * 0.5 ** np.arange(4)
 
@@ -123,7 +124,7 @@ def test_info_json_is_the_machine_info_dict():
 def test_non_finite_numbers_become_null():
     doc = {"a": math.nan, "b": [math.inf, -math.inf, np.float64(1.5)], "c": np.int64(3),
            "d": np.bool_(True), "e": (1, "x")}
-    assert _json_value(doc) == {"a": None, "b": [None, None, 1.5], "c": 3, "d": True,
+    assert json_value(doc) == {"a": None, "b": [None, None, 1.5], "c": 3, "d": True,
                                 "e": [1, "x"]}
 
 

@@ -11,10 +11,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from sphconv.plots import draw as plots
 from sphconv.errors import ConfigError, UserError
-from sphconv.plots.figures import FAIL_COLOUR
-from sphconv.plots.draw import FIGURES, METHOD_STYLES, method_style, plot_results, validate_figure
+from sphconv.plots.draw import FIGURES, plot_results
+from sphconv.plots.figures import (FAIL_COLOUR, METHOD_STYLES, method_style, validate_figure,
+                                  validate_figures)
 
 DX = 0.1 * 0.5 ** np.arange(6)
 
@@ -190,10 +190,10 @@ def test_validate_figure_errors_name_the_key(entry, key, match):
 
 def test_two_figures_may_not_write_the_same_file():
     with pytest.raises(ConfigError, match="already used") as err:
-        plots.validate_figures(["rmse_dx", {"kind": "rmse_dx", "title": "again"}],
+        validate_figures(["rmse_dx", {"kind": "rmse_dx", "title": "again"}],
                                "scenes[0].figures")
     assert err.value.key == "scenes[0].figures[1]"
-    ok = plots.validate_figures(["rmse_dx", {"kind": "rmse_dx", "title": "x", "name": "b"}],
+    ok = validate_figures(["rmse_dx", {"kind": "rmse_dx", "title": "x", "name": "b"}],
                                 "scenes[0].figures")
     assert [s["name"] for s in ok] == ["rmse_dx", "b"]
 

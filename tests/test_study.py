@@ -222,10 +222,11 @@ def test_failed_row_and_result_row_come_from_one_declaration():
         result_row(**row, rmse_typo=1.0)
 
 
-def test_code_version_hashes_every_source_file_in_every_subfolder(tmp_path):
-    from sphconv.run.study import code_version, source_hash
+def test_code_version_hashes_every_computing_source_file_in_every_subfolder(tmp_path):
+    from sphconv.run.study import COMPUTING_SOURCES, code_version, source_hash
 
-    assert code_version() == source_hash(Path(sphconv.__file__).resolve().parent)
+    assert code_version() == source_hash(Path(sphconv.__file__).resolve().parent,
+                                         COMPUTING_SOURCES)
     (tmp_path / "pkg").mkdir()
     (tmp_path / "a.py").write_text("x = 1\n")
     (tmp_path / "pkg" / "b.py").write_text("y = 2\n")
@@ -268,11 +269,11 @@ def test_tables_of_a_newer_schema_are_refused(tmp_path):
 
 
 def test_particles_filter_takes_layout_parameters():
-    from sphconv.run.runner import _matches, parse_particles_filter
+    from sphconv.run.options import matches, parse_particles_filter
 
     rows, _ = expand(load_study("configs/stress.toml"))
     conds = parse_particles_filter("layout=jittered,jitter=0.25,method=rk2")
-    hit = {case for _, case in rows if _matches(case, conds)}
+    hit = {case for _, case in rows if matches(case, conds)}
     assert hit and all(c.layout_kwargs["jitter"] == 0.25 and c.method == "rk2" for c in hit)
     with pytest.raises(UserError, match="did you mean 'jitter'"):
         parse_particles_filter("jiter=0.25")

@@ -13,22 +13,14 @@ import math
 import numpy as np
 import pandas as pd
 
-from sphconv.analysis.slopes import series_keys, work_precision
-from sphconv.plots.figures import key_text
+from sphconv.analysis.series import key_text
+from sphconv.analysis.slopes import fit_points, series_keys
 from sphconv.particles.line import describe_layout_params
 from sphconv.statuses import BROKEN_STATUSES
-from sphconv.util import fmt_value
+from sphconv.util import fmt_time, fmt_value
 
-__all__ = ["cheapest_table"]
+__all__ = ["cheapest_table", "TIME_MARKS", "time_mark"]
 
-
-def _fmt_time(t: float) -> str:
-    if not math.isfinite(t):
-        return "-"
-    for unit, scale in (("s", 1.0), ("ms", 1e-3), ("us", 1e-6)):
-        if t >= scale:
-            return f"{t / scale:.3g} {unit}"
-    return f"{t * 1e9:.3g} ns"
 
 
 def cheapest_table(cases: pd.DataFrame | None, targets=(1e-2, 1e-4, 1e-6, 1e-8),
@@ -47,7 +39,7 @@ def cheapest_table(cases: pd.DataFrame | None, targets=(1e-2, 1e-4, 1e-6, 1e-8),
     timing is unstable (``sphconv.timing``), or whose time is within the spread of the
     runner-up's, is marked, with a footnote: the ranking by time is then not reliable.
     """
-    pts = (work_precision(cases, column) if points is None
+    pts = (fit_points(cases, column) if points is None
            else points[points["column"] == column].reset_index(drop=True))
     if pts.empty:
         return f"_No cases with a {column} column._\n"
@@ -84,7 +76,7 @@ def cheapest_table(cases: pd.DataFrame | None, targets=(1e-2, 1e-4, 1e-6, 1e-8),
                 continue
             ranked = hit.sort_values(["time_s", "value"])
             r = ranked.iloc[0]
-            mark = _time_mark(r, ranked.iloc[1] if len(ranked) > 1 else None)
+            mark = time_mark(r, ranked.iloc[1] if len(ranked) > 1 else None)
             marks.add(mark)
             variant = ", ".join(describe_layout_params(r[k]) if k == "layout_params"
                                 else f"{k}={key_text(k, r[k])}" if k == "box"
@@ -93,13 +85,13 @@ def cheapest_table(cases: pd.DataFrame | None, targets=(1e-2, 1e-4, 1e-6, 1e-8),
             n = f"{int(r['n_particles'])}" if math.isfinite(r["n_particles"]) else "-"
             lines.append(f"| {scene} | {func} | {target:.0e} | {r.get('method', '')} | {eta} | "
                          f"{variant} | {r['dx']:.4g} | {n} | {r['value']:.3g} | "
-                         f"{_fmt_time(float(r['time_s']))}{mark} | {r.get('threads', '')} |")
-    notes = [f"\n{m} {_TIME_MARKS[m]}" for m in sorted(marks) if m]
+                         f"{fmt_time(float(r['time_s']))}{mark} | {r.get('threads', '')} |")
+    notes = [f"\n{m} {TIME_MARKS[m]}" for m in sorted(marks) if m]
     return "\n".join(lines) + "\n" + "".join(notes) + ("\n" if notes else "")
 
 
 #: Footnotes of the cheapest table's time marks.
-_TIME_MARKS = {
+TIME_MARKS = {
     "*": "unstable timing: the spread (IQR) of its samples exceeds 20% of the median "
          "(sphconv.timing); the ranking by time is not reliable.",
     "~": "the runner-up's fastest sample is no slower than this one's slowest: the two "
@@ -107,7 +99,7 @@ _TIME_MARKS = {
 }
 
 
-def _time_mark(best, runner_up) -> str:
+def time_mark(best, runner_up) -> str:
     """"*" for an unstable winner, "~" for one whose sample range the runner-up's reaches."""
     if bool(best.get("time_unstable", False)):
         return "*"

@@ -12,8 +12,7 @@ import math
 
 import pandas as pd
 
-from sphconv.analysis.cheapest import _fmt_time
-from sphconv.util import fmt_value
+from sphconv.util import fmt_time, fmt_value
 
 __all__ = ["methods_table"]
 
@@ -52,7 +51,7 @@ def methods_table(cases: pd.DataFrame, slopes: pd.DataFrame | None = None) -> st
             out.append(
                 f"| {method} | {eta:g} | {_num(slope.get((scene, function, method, float(eta))))}"
                 f" | {row['dx']:g} | {int(row['n_particles']):,} | {_num(fin['rmse'].mean())} | "
-                f"{_num(fin['rmse_interior'].mean())} | {_fmt_time(float(fin['time_s'].median()))}"
+                f"{_num(fin['rmse_interior'].mean())} | {fmt_time(float(fin['time_s'].median()))}"
                 f" | {worst} |")
         out.append("")
     return "\n".join(out)

@@ -14,8 +14,10 @@ import json
 
 from sphconv.results.schema import SERIES_KEYS
 from sphconv.particles.box import layout_param_defaults_nd
+from sphconv.util import fmt_value
 
-__all__ = ["LAYOUT_PARAM_KEYS", "LAYOUT_PARAMS_COLUMN", "reader_keys", "expand_layout_params"]
+__all__ = ["LAYOUT_PARAM_KEYS", "LAYOUT_PARAMS_COLUMN", "reader_keys", "expand_layout_params",
+           "key_text"]
 
 #: The layout parameters a selection may name and a legend may show: every parameter
 #: of every layout of the registry (sphconv.particles.line.LAYOUTS), in registry order.
@@ -67,3 +69,11 @@ def expand_layout_params(df):
     parsed = [json.loads(s) if isinstance(s, str) and s else {} for s in df[LAYOUT_PARAMS_COLUMN]]
     new = {k: [p.get(k, float("nan")) for p in parsed] for k in missing}
     return df.assign(**new)
+
+
+def key_text(key: str, value) -> str:
+    """A series key's value as a label shows it: ``fmt_value``, and a ``box`` (JSON
+    ``[[a_0, b_0], ...]``) with its numbers in %g, e.g. ``[[0, 2], [0, 1]]``."""
+    if key == "box" and isinstance(value, str) and value.startswith("["):
+        return fmt_value(json.loads(value))
+    return fmt_value(value)

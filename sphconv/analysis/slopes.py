@@ -1,4 +1,5 @@
-"""Observed order of accuracy and work-precision fronts (the cheapest table: sphconv.analysis.cheapest).
+"""Observed order of accuracy and work-precision fronts (the cheapest table: sphconv.analysis.cheapest;
+all the tables written at once: sphconv.analysis.write).
 
 Everything here reads the tidy ``cases`` table that ``sphconv run`` writes (one row
 per scene and case) and returns new tables; nothing is drawn.  sphconv.plots.draw and
@@ -33,7 +34,7 @@ Each point gets a ``mark``:
 * ``singular`` / ``nonfinite`` / ``failed``  the point's status: some particle was
   flagged, a non-finite value appeared, or the case raised;
 * ``undefined``      status fine but the error column is NaN (e.g. rmse_interior
-  when no particle's support fits in [a, b]);
+  when no particle's support fits in the domain, the box);
 * ``no_fit``         a valid point of a series that gets no slope (because another
   of its points is singular, or too few points remain).
 
@@ -68,7 +69,7 @@ Fitting rule
 
 Work precision
 --------------
-:func:`work_precision` marks the Pareto front of (time_s, value) per scene and
+:func:`fit_points` marks the Pareto front (column ``on_front``) of (time_s, value) per scene and
 function (errors of different functions are not comparable): a point is on the
 front unless another point is at least as fast and at least as accurate, and
 strictly better in one of the two.  Singular, non-finite and failed points are
@@ -85,16 +86,14 @@ import pandas as pd
 
 from sphconv.results.schema import ERROR_COLUMNS, SERIES_KEYS  # declared with the columns, pandas-free
 from sphconv.statuses import BROKEN_STATUSES, ROUNDOFF_FACTOR, STATUSES, status_rank
-from sphconv.analysis.stats import CONFIDENCE, fit_loglog, t_quantile
-from sphconv.results.store import atomic_write, read_cases, write_table
+from sphconv.analysis.stats import fit_loglog
+from sphconv.results.store import read_cases, write_table
 from sphconv.util import fmt_value
 
 __all__ = [
-    "SERIES_KEYS", "ERROR_COLUMNS", "BROKEN_STATUSES", "ROUNDOFF_FACTOR", "MIN_FIT_POINTS",
-    "PREASYMPTOTIC_ABS_TOL", "PREASYMPTOTIC_REL_TOL", "CONFIDENCE",
-    "series_keys", "aggregate_seeds", "analyse", "fit_points", "slopes",
-    "fit_loglog", "t_quantile", "work_precision", "write_slopes",
-    "write_analysis",
+    "MIN_FIT_POINTS", "PREASYMPTOTIC_ABS_TOL", "PREASYMPTOTIC_REL_TOL",
+    "series_keys", "aggregate_seeds", "analyse", "fit_points", "slopes", "write_slopes",
+    "write_points_and_slopes",
 ]
 
 #: Fewest points the pre-asymptotic trimming leaves (three give a slope with an interval).
@@ -385,11 +384,6 @@ def slopes(cases: pd.DataFrame, column: str = "rmse") -> pd.DataFrame:
     return analyse(cases, [column])[1]
 
 
-def work_precision(cases: pd.DataFrame, column: str = "rmse") -> pd.DataFrame:
-    """Seed-aggregated points with ``on_front``: the Pareto front of (time_s, error)."""
-    return fit_points(cases, column)
-
-
 # ------------------------------------------------------------------ writing
 
 
@@ -401,28 +395,11 @@ def write_slopes(results_dir, columns=None, cases: pd.DataFrame | None = None) -
     included).  ``cases`` defaults to the folder's cases table.  Returns the paths
     written.
     """
-    return _write_points_and_slopes(Path(results_dir), *analyse(
+    return write_points_and_slopes(Path(results_dir), *analyse(
         read_cases(results_dir) if cases is None else cases, columns))
 
 
-def _write_points_and_slopes(root: Path, points, slope_rows) -> list[Path]:
+def write_points_and_slopes(root: Path, points, slope_rows) -> list[Path]:
+    """Write the tables :func:`analyse` returned (``points``, ``slope_rows``) as
+    slopes.{parquet,csv} and points.{parquet,csv} in ``root``; returns the paths."""
     return write_table(slope_rows, root, "slopes") + write_table(points, root, "points")
-
-
-def write_analysis(results_dir, targets=(1e-2, 1e-4, 1e-6, 1e-8)) -> list[Path]:
-    """:func:`write_slopes` plus cheapest.md (the :func:`cheapest_table` of rmse) and
-    methods.md (``sphconv.analysis.methods_table``: every method side by side)."""
-    root = Path(results_dir)
-    points, slope_rows = analyse(read_cases(root))  # once, for the tables and cheapest.md
-    paths = _write_points_and_slopes(root, points, slope_rows)
-    md = root / "cheapest.md"
-    from sphconv.analysis.cheapest import cheapest_table
-
-    text = cheapest_table(None, targets, points=points)
-    atomic_write(md, lambda p: p.write_text(text))
-    from sphconv.analysis.methods_table import methods_table
-
-    mt = root / "methods.md"
-    table = methods_table(read_cases(root), slope_rows)
-    atomic_write(mt, lambda p: p.write_text(table))
-    return paths + [md, mt]

@@ -49,7 +49,7 @@ Kinds
 -----
 ``slope``         every selected series' fitted slope lies in ``range = [lo, hi]``
                   (inclusive; ``inf``/``-inf`` allowed).  ``use = "fit"`` (default: the
-                  fit window of analysis.py) or ``"all"`` (the full-range slope).
+                  fit window of sphconv.analysis.slopes) or ``"all"`` (the full-range slope).
                   ``ci = true`` asks the whole 95% interval to lie in the range.
 ``max_rmse``      every selected case has ``column`` <= ``max`` (NaN fails).
 ``exact``         machine-precision reproduction: every selected case has a finite

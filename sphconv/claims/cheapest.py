@@ -24,9 +24,9 @@ import math
 import numpy as np
 import pandas as pd
 
-from sphconv.analysis.cheapest import _fmt_time, _time_mark
+from sphconv.analysis.cheapest import time_mark
 from sphconv.statuses import BROKEN_STATUSES
-from sphconv.util import fmt_value as fmt
+from sphconv.util import fmt_time, fmt_value as fmt
 from sphconv.claims.select import describe, join, match, points_of, statuses, varying
 
 __all__ = ["UNRELIABLE"]
@@ -44,7 +44,7 @@ def _point_text(r, keys, column) -> str:
     n = r.get("n_particles", math.nan)
     n_text = f"{int(n)}" if isinstance(n, (int, float, np.number)) and math.isfinite(n) else "-"
     return (f"{describe(r, keys)} dx={float(r['dx']):.4g} N={n_text} time "
-            f"{_fmt_time(float(r['time_s']))} ({column} {float(r['value']):.3g})")
+            f"{fmt_time(float(r['time_s']))} ({column} {float(r['value']):.3g})")
 
 
 def _judge_group(e, g, keys) -> tuple[bool, str]:
@@ -70,7 +70,7 @@ def _judge_group(e, g, keys) -> tuple[bool, str]:
                f"{_point_text(runner, keys, column)}" if runner is not None else
                f"no other {across} reaches it")
             + f"; {len(hit)} of {len(ok)} points reach it")
-    mark = _time_mark(win, runner)
+    mark = time_mark(win, runner)
     if mark:
         text += f"; {UNRELIABLE[mark]}"
     return good, text

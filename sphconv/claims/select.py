@@ -124,7 +124,7 @@ def fit(row, use: str) -> tuple[float, float, float]:
 
 
 def slope_text(row, use="fit") -> str:
-    """'2.000 [1.98, 2.02]' or 'no slope (<reason>)'.  plots.py has its own (shorter)
+    """'2.000 [1.98, 2.02]' or 'no slope (<reason>)'.  sphconv.plots.draw has its own (shorter)
     legend text: a figure and a verdict say different things about the same slope."""
     s, lo, hi = fit(row, use)
     if math.isfinite(s):

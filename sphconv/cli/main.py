@@ -8,19 +8,19 @@ released), 130 interrupted (finished cases are kept).
 """
 from __future__ import annotations
 
-import math
 import sys
 from pathlib import Path
 
 import click
 
+from sphconv.cli.common import EXIT_FAILED, EXIT_INTERRUPTED, FiniteFloat, echo_json
+from sphconv.cli.init import init
+from sphconv.cli.methods import verify_method
+from sphconv.cli.results import compare_cmd, merge_cmd
 from sphconv.errors import UserError
 from sphconv.limits import MAX_BUDGET_S, MAX_RETRIES, MAX_WORKERS
 from sphconv.results.fileio import WriteError
 from sphconv.results.store import atomic_write
-
-EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 1, 2, 130
-
 
 class _Group(click.Group):
     def invoke(self, ctx):
@@ -35,16 +35,6 @@ class _Group(click.Group):
             err = os_error(e)
             click.echo(f"error: {err}", err=True)
             sys.exit(err.exit_code)
-
-
-class _FiniteFloat(click.FloatRange):
-    """A FloatRange that refuses NaN and inf (click's own lets NaN pass every bound)."""
-
-    def convert(self, value, param, ctx):
-        v = super().convert(value, param, ctx)
-        if not math.isfinite(v):
-            self.fail(f"{v!r} is not a finite number.", param, ctx)
-        return v
 
 
 def _nonempty_path(ctx, param, value):
@@ -95,7 +85,7 @@ def main():
               help="Run even when the memory estimate exceeds half of the available memory.")
 @click.option("--max-levels", type=click.IntRange(min=1), default=None,
               help="Keep only the N coarsest dx levels of every scene (a reduced run).")
-@click.option("--budget", type=_FiniteFloat(min=0.0, max=MAX_BUDGET_S), default=None,
+@click.option("--budget", type=FiniteFloat(min=0.0, max=MAX_BUDGET_S), default=None,
               help="Override every scene's timing budget in seconds (0: the quickest timing, the "
                    "minimum repeats of one call each, uncalibrated; for smoke runs).")
 @click.option("--executor", type=click.Choice(["inprocess", "processes", "dask"]), default=None,
@@ -135,7 +125,8 @@ def run(config, out, force, dry_run, quiet, particles, threads, allow_large, max
     from sphconv.config.load import load_study, reduced
     from sphconv.run.executors import make_executor
     from sphconv.results.store import Store
-    from sphconv.run.runner import parse_particles_filter, run_study
+    from sphconv.run.options import parse_particles_filter
+    from sphconv.run.runner import run_study
 
     study = reduced(load_study(config), max_levels=max_levels, budget_s=budget)
     conds = parse_particles_filter(particles)
@@ -218,30 +209,6 @@ def _report(summary, root, quiet):
         sys.exit(EXIT_FAILED)
 
 
-def _json_value(v):
-    """``v`` as plain JSON data: dicts, lists and tuples element by element, NumPy scalars
-    as Python ones, a non-finite number (NaN, inf, -inf) as None (JSON null; strict JSON
-    has no such number), anything else not JSON-native as its str."""
-    if isinstance(v, dict):
-        return {str(k): _json_value(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [_json_value(x) for x in v]
-    if hasattr(v, "item") and not isinstance(v, (str, bytes)):  # a NumPy scalar
-        v = v.item()
-    if v is None or isinstance(v, (bool, int, str)):
-        return v
-    if isinstance(v, float):
-        return v if math.isfinite(v) else None
-    return str(v)
-
-
-def _echo_json(doc):
-    """Print ``doc`` on stdout as one JSON document (:func:`_json_value`; strict JSON)."""
-    import json
-
-    click.echo(json.dumps(_json_value(doc), indent=2, allow_nan=False))
-
-
 _JSON_HELP = "Print one JSON document on stdout instead of the text (shape: see above)."
 
 
@@ -297,7 +264,7 @@ def list_cmd(as_json):
     """
     reg = _registry()
     if as_json:
-        _echo_json(reg)
+        echo_json(reg)
         return
     click.echo("methods (name, paper equation, exact polynomial degree, fewest neighbours, form, "
                "dimensions and engine):")
@@ -336,7 +303,7 @@ def info(as_json):
     from sphconv.results.machine import machine_info
 
     if as_json:
-        _echo_json(machine_info())
+        echo_json(machine_info())
         return
     for k, v in machine_info().items():
         click.echo(f"{k:>16}: {v}")
@@ -356,7 +323,7 @@ def plot(results_dir, formats):
     Example:
       sphconv plot results/paper --format png --format svg
     """
-    from sphconv.analysis.slopes import write_analysis
+    from sphconv.analysis.write import write_analysis
     from sphconv.plots.draw import plot_results
 
     root = Path(results_dir) if results_dir else _default_results()
@@ -406,7 +373,7 @@ def check(results_dir, exclude, report, as_json):
     if exclude:
         df = df[~df["id"].isin(exclude)].reset_index(drop=True)
     if as_json:
-        _echo_json(_check_document(df))
+        echo_json(_check_document(df))
     else:
         click.echo(format_check(df))
     try:  # a by-product: a read-only results folder is still checked
@@ -470,15 +437,9 @@ def matrix(results_dir):
         click.echo(offsets)
 
 
-from sphconv.cli.init import init as _init_cmd  # noqa: E402
-main.add_command(_init_cmd)
-from sphconv.cli.results import compare_cmd as _compare_cmd, merge_cmd as _merge_cmd  # noqa: E402
-main.add_command(_compare_cmd)
-main.add_command(_merge_cmd)
-
-from sphconv.cli.methods import verify_method  # noqa: E402  (commands in their own modules)
-
-main.add_command(verify_method)
+# The commands defined in their own modules (init, compare, merge, verify-method).
+for _command in (init, compare_cmd, merge_cmd, verify_method):
+    main.add_command(_command)
 
 if __name__ == "__main__":  # pragma: no cover
     main()

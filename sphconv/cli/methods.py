@@ -5,6 +5,7 @@ import sys
 
 import click
 
+from sphconv.cli.common import echo_json
 from sphconv.errors import UserError
 
 __all__ = ["verify_method"]
@@ -46,9 +47,7 @@ def verify_method(name, dims, as_json):
     except ValueError as e:
         raise UserError(str(e)) from None
     if as_json:
-        from sphconv.cli.main import _echo_json
-
-        _echo_json(report.as_dict())
+        echo_json(report.as_dict())
     else:
         click.echo(report.text(), nl=False)
     if not report.ok:

@@ -9,20 +9,9 @@ import sys
 
 import click
 
-from sphconv.results.compare import DEFAULT_ATOL, DEFAULT_RTOL
+from sphconv.cli.common import EXIT_FAILED, FiniteFloat, echo_json
 from sphconv.limits import MAX_ROWS
-
-
-class _Finite(click.FloatRange):
-    """A FloatRange that refuses NaN and inf (click's own lets NaN pass every bound);
-    the same rule as the ``_FiniteFloat`` of sphconv.cli.main, defined here so this module
-    imports without the CLI."""
-
-    def convert(self, value, param, ctx):
-        v = super().convert(value, param, ctx)
-        if v != v or v in (float("inf"), float("-inf")):
-            self.fail(f"{v!r} is not a finite number.", param, ctx)
-        return v
+from sphconv.results.compare import DEFAULT_ATOL, DEFAULT_RTOL
 
 
 _RTOL_HELP = ("Relative tolerance of an error column (the default is three orders above the "
@@ -42,14 +31,14 @@ def _nonempty(ctx, param, value):
 @click.command("compare")
 @click.argument("a", type=click.Path(file_okay=False), callback=_nonempty)
 @click.argument("b", type=click.Path(file_okay=False), callback=_nonempty)
-@click.option("--rtol", type=_Finite(min=0.0), default=DEFAULT_RTOL, show_default=True,
+@click.option("--rtol", type=FiniteFloat(min=0.0), default=DEFAULT_RTOL, show_default=True,
               help=_RTOL_HELP)
-@click.option("--atol", type=_Finite(min=0.0), default=DEFAULT_ATOL, show_default=True,
+@click.option("--atol", type=FiniteFloat(min=0.0), default=DEFAULT_ATOL, show_default=True,
               help=_ATOL_HELP)
 @click.option("--roundoff-floor/--no-roundoff-floor", default=True, show_default=True,
               help="Treat differences below the larger of the two rows' roundoff_floor as "
                    "equal (digits below round-off are noise).")
-@click.option("--time-ratio", type=_Finite(min=1.0, min_open=True), default=None, metavar="R",
+@click.option("--time-ratio", type=FiniteFloat(min=1.0, min_open=True), default=None, metavar="R",
               help="Also compare run time: a case more than R times slower in B (samples not "
                    "overlapping) is a change; faster is reported only. Off by default.")
 @click.option("--strict", is_flag=True,
@@ -88,14 +77,13 @@ def compare_cmd(a, b, rtol, atol, roundoff_floor, time_ratio, strict, limit, as_
       sphconv compare results/paper /tmp/new    # exit 1 names what moved
       sphconv compare results/paper /tmp/new --rtol 1e-6 --time-ratio 1.5 --json
     """
-    from sphconv.cli.main import EXIT_FAILED, _echo_json
     from sphconv.results.compare import compare_folders, comparison_document, format_comparison
 
     options = {"rtol": rtol, "atol": atol, "time_ratio": time_ratio,
                "roundoff_floor": roundoff_floor}
     ma, mb, cmp = compare_folders(a, b, strict=strict, **options)
     if as_json:
-        _echo_json(comparison_document(a, b, ma, mb, cmp, options))
+        echo_json(comparison_document(a, b, ma, mb, cmp, options))
     else:
         click.echo(format_comparison(a, b, ma, mb, cmp, options, limit=limit))
     if cmp.any_change:
@@ -116,9 +104,9 @@ def compare_cmd(a, b, rtol, atol, roundoff_floor, time_ratio, strict, limit, as_
               show_default=True,
               help="A case in several sources whose errors, flag counts or status disagree "
                    "beyond tolerance: refuse the merge, or keep the first source's row.")
-@click.option("--rtol", type=_Finite(min=0.0), default=DEFAULT_RTOL, show_default=True,
+@click.option("--rtol", type=FiniteFloat(min=0.0), default=DEFAULT_RTOL, show_default=True,
               help="Relative tolerance of the duplicate check (as in `sphconv compare`).")
-@click.option("--atol", type=_Finite(min=0.0), default=DEFAULT_ATOL, show_default=True,
+@click.option("--atol", type=FiniteFloat(min=0.0), default=DEFAULT_ATOL, show_default=True,
               help="Absolute floor of the duplicate check (as in `sphconv compare`).")
 def merge_cmd(out, sources, force, allow_different_studies, on_conflict, rtol, atol):
     """Merge the results folders SOURCES (e.g. from several machines) into OUT.

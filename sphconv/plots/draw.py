@@ -7,6 +7,14 @@ scene asks for in its TOML ``figures`` list (default ``["rmse_dx"]``) into
 ``<results_dir>/figures/<scene>_<name>.<format>``.  What a ``figures`` entry may say,
 and its validation, live in :mod:`sphconv.plots.figures` (which does not import
 matplotlib); this module registers the drawing of each kind in :data:`FIGURES`.
+The entries are validated once where they are read: a study's at its load
+(:func:`sphconv.config.load.load_study`), a finished run's by
+:func:`sphconv.results.store.read_manifest`; the drawing trusts them.
+
+Every figure is a :class:`matplotlib.figure.Figure` object, never a pyplot figure, and
+is saved through ``Figure.savefig``, which renders PNG with the Agg canvas whatever the
+backend: importing this module selects no backend (no ``matplotlib.use``), so a
+program that imports sphconv keeps its own.
 
 Figure kinds (:data:`FIGURES`)
 ------------------------------
@@ -45,35 +53,34 @@ import warnings
 from pathlib import Path
 
 import matplotlib
+import numpy as np
+import pandas as pd
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
 
-matplotlib.use("Agg")
-
-import numpy as np  # noqa: E402
-import pandas as pd  # noqa: E402
-from matplotlib.figure import Figure  # noqa: E402
-from matplotlib.lines import Line2D  # noqa: E402
-
-from sphconv.analysis.slopes import write_slopes  # noqa: E402
-from sphconv.errors import UserError  # noqa: E402
-from sphconv.plots.figures import (FAIL_COLOUR, FIGURE_KINDS, FORMATS, MAP_KINDS,  # noqa: E402
-                      METHOD_STYLES, figure_path, method_style, validate_figure,
-                      validate_figures)
-from sphconv.plots.maps import draw_cond_map, draw_error_map  # noqa: E402
-from sphconv.plots.classes import draw_rmse_classes  # noqa: E402
-from sphconv.plots.parts import (_Styler, _broken_entry, _error_series, _finish,  # noqa: E402
+from sphconv.analysis.slopes import write_slopes
+from sphconv.errors import UserError
+from sphconv.plots.figures import (FAIL_COLOUR, FIGURE_KINDS, FORMATS, MAP_KINDS, figure_path,
+                                   validate_figure)
+from sphconv.plots.maps import draw_cond_map, draw_error_map
+from sphconv.plots.classes import draw_rmse_classes
+from sphconv.plots.parts import (_Styler, _broken_entry, _error_series, _finish,
                          _finish_panels, _log_axes, _mark_broken, _mark_unstable,
                          _panel_grid, _panel_groups, _panel_key, _panel_legend,
                          _reference_entry, _series_handle, _slope_text, _title, _triangle,
                          _UNSTABLE_ENTRY)
-from sphconv.analysis.series import expand_layout_params  # noqa: E402
-from sphconv.results.schema import SCHEMA_VERSION  # noqa: E402
-from sphconv.statuses import BROKEN_STATUSES  # noqa: E402
-from sphconv.results.fileio import atomic_write, make_dirs  # noqa: E402
-from sphconv.results.store import manifest_version, read_cases, read_manifest, read_table  # noqa: E402
-from sphconv.util import did_you_mean, unknown_name  # noqa: E402
+from sphconv.analysis.series import expand_layout_params
+from sphconv.results.schema import SCHEMA_VERSION
+from sphconv.statuses import BROKEN_STATUSES
+from sphconv.results.fileio import atomic_write, make_dirs
+from sphconv.results.store import manifest_version, read_cases, read_manifest, read_table
+from sphconv.util import did_you_mean, unknown_name
 
-__all__ = ["FIGURES", "METHOD_STYLES", "FORMATS", "method_style", "validate_figure",
-           "validate_figures", "figure_path", "plot_results"]
+__all__ = ["FIGURES", "plot_results"]
+
+#: The figures of a scene whose entry names none (a scene of the tables only, or a
+#: manifest scene without ``figures``), normalised once here.
+DEFAULT_FIGURES = (validate_figure("rmse_dx", "figures[0]"),)
 
 _RC = {"axes.grid": True, "grid.alpha": 0.3, "grid.linewidth": 0.5,
        "svg.hashsalt": "sphconv", "svg.fonttype": "none", "legend.fontsize": 7.5, "axes.titlesize": 10}
@@ -311,12 +318,11 @@ def _scenes(root: Path, points: pd.DataFrame, wanted) -> list[dict]:
     return [s for s in scenes if s.get("name") in wanted]
 
 
-def _draw_scene(root, i, scene, points, slopes, formats, cases=None) -> list[Path]:
+def _draw_scene(root, scene, points, slopes, formats, cases=None) -> list[Path]:
     """Every figure of one scene, in every format; the paths written.  ``cases`` (the
     cases table, read when some scene asks for a map) gives the maps their rows."""
     name = scene.get("name")
-    specs = _unique([validate_figure(f, f"scenes[{i}].figures[{j}]")
-                     for j, f in enumerate(scene.get("figures") or ["rmse_dx"])])
+    specs = _unique(list(scene.get("figures") or DEFAULT_FIGURES))  # normalised by read_manifest
     sp = points[points["scene"] == name] if "scene" in points.columns else points
     ss = slopes[slopes["scene"] == name] if "scene" in slopes.columns else slopes
     sc = None if cases is None else cases[cases["scene"] == name] if "scene" in cases else cases
@@ -379,12 +385,11 @@ def plot_results(results_dir, formats=("png", "pdf"), scenes=None) -> list[Path]
     points = expand_layout_params(_read_table(root, "points"))
     slopes = _read_table(root, "slopes")
     chosen = _scenes(root, points, scenes)
-    maps = any((f if isinstance(f, str) else f.get("kind")) in MAP_KINDS
-               for s in chosen for f in s.get("figures") or ())
+    maps = any(f["kind"] in MAP_KINDS for s in chosen for f in s.get("figures") or ())
     cases = read_cases(root) if maps else None
     make_dirs(root / "figures")
     written = []
     with matplotlib.rc_context(_RC):
-        for i, scene in enumerate(chosen):
-            written += _draw_scene(root, i, scene, points, slopes, formats, cases)
+        for scene in chosen:
+            written += _draw_scene(root, scene, points, slopes, formats, cases)
     return written

@@ -1,8 +1,8 @@
 """The figure vocabulary: which figures exist, what they may draw, where they go, and
 the colour and marker of each method.
 
-This module does not import matplotlib, so that reading a study (config.py validates
-each scene's ``figures`` list here) never loads it; the drawing lives in plots.py,
+This module does not import matplotlib, so that reading a study (sphconv.config validates
+each scene's ``figures`` list here) never loads it; the drawing lives in sphconv.plots.draw,
 which registers one function per name of :data:`FIGURE_KINDS` (and checks that the
 two registries agree).
 
@@ -75,7 +75,6 @@ map draws the value against x, one panel per method (sphconv.plots.maps).
 """
 from __future__ import annotations
 
-import json
 import re
 import zlib
 from pathlib import Path
@@ -88,11 +87,11 @@ from sphconv.config.validate import check_keys, choice, fail, number
 
 __all__ = ["FIGURE_KINDS", "FIGURE_KEYS", "MAP_KINDS", "MAP_KEYS", "MAP_MAX_PARTICLES",
            "MAP_ETA", "FORMATS", "TIME_COLUMNS", "METHOD_STYLES", "FAIL_COLOUR",
-           "method_style", "key_text", "validate_figure", "validate_figures", "figure_path",
+           "method_style", "validate_figure", "validate_figures", "figure_path",
            "map_rows", "map_cases", "near", "PANEL_KINDS", "PANEL_KEYS", "AUTO_PANEL_SERIES",
            "default_panels"]
 
-#: File formats plots.py can write.
+#: File formats sphconv.plots.draw can write.
 FORMATS = ("png", "pdf", "svg")
 TIME_COLUMNS = ("time_s", "time_min_s", "time_max_s")
 
@@ -164,14 +163,6 @@ def method_style(method: str) -> tuple[str, str]:
         return METHOD_STYLES[method]
     k = zlib.crc32(str(method).encode())
     return _FALLBACK_COLOURS[k % len(_FALLBACK_COLOURS)], _FALLBACK_MARKERS[k % 7]
-
-
-def key_text(key: str, value) -> str:
-    """A series key's value as a label shows it: ``fmt_value``, and a ``box`` (JSON
-    ``[[a_0, b_0], ...]``) with its numbers in %g, e.g. ``[[0, 2], [0, 1]]``."""
-    if key == "box" and isinstance(value, str) and value.startswith("["):
-        return fmt_value(json.loads(value))
-    return fmt_value(value)
 
 
 def validate_figure(entry, key: str) -> dict:
@@ -454,8 +445,8 @@ def map_cases(figures, table):
     Parameters
     ----------
     figures : iterable of dict or str
-        The scene's figure entries (normalised by :func:`validate_figures`, or not:
-        each is normalised again); entries that are not maps are ignored.
+        The scene's figure entries, normalised (:func:`validate_figures`, at the
+        study's load); entries that are not maps are ignored.
     table : pandas.DataFrame
         The scene's cases (see :func:`map_rows`).
 
@@ -473,9 +464,8 @@ def map_cases(figures, table):
     import pandas as pd
 
     mask = pd.Series(False, index=table.index)
-    for j, spec in enumerate(figures):
-        spec = validate_figure(spec, f"figures[{j}]")  # idempotent on normalised entries
+    for spec in figures:
         if spec["kind"] in MAP_KINDS:
-            rows = map_rows(spec, table, f"figure {spec.get('name', spec['kind'])!r}")
+            rows = map_rows(spec, table, f"figure {spec['name']!r}")
             mask[rows.index] = True
     return mask

@@ -2,7 +2,7 @@
 (:class:`_Styler`), legend entries, log axes, the slope text of a fit, and the drawing of
 one error-against-dx series (:func:`_error_series`).
 
-Moved out of plots.py so that figure kinds drawn elsewhere (sphconv.plots.classes,
+Apart from sphconv.plots.draw so that figure kinds drawn elsewhere (sphconv.plots.classes,
 sphconv.plots.maps) use the same pieces without importing plots (which registers them).
 The names keep their leading underscore: they are internal to the drawing modules.
 """
@@ -17,8 +17,8 @@ from matplotlib.colors import to_hex
 from matplotlib.lines import Line2D
 from matplotlib.ticker import FuncFormatter, NullFormatter
 
-from sphconv.plots.figures import FAIL_COLOUR, METHOD_STYLES, key_text, method_style
-from sphconv.analysis.series import reader_keys
+from sphconv.plots.figures import FAIL_COLOUR, METHOD_STYLES, method_style
+from sphconv.analysis.series import key_text, reader_keys
 from sphconv.statuses import BROKEN_STATUSES
 
 _LINESTYLES = ("-", "--", ":", "-.", (0, (5, 1, 1, 1, 1, 1)), (0, (1, 3)), (0, (8, 2)),

@@ -349,7 +349,12 @@ def _wrong_type(value, types) -> bool:
 
 def _manifest_problem(m) -> str | None:
     """What is wrong with the shape of a parsed manifest, or None: the keys the readers
-    use, each scene, and each of its figures and expectations (by their validators)."""
+    use, each scene, and each of its figures and expectations (by their validators).
+
+    This is the one validation of a folder's figure entries on the reading side: each
+    scene's ``figures`` is replaced, in ``m``, by the normalised entries
+    (:func:`sphconv.plots.figures.validate_figure`, idempotent on what a run wrote), so
+    the drawing trusts them."""
     from sphconv.claims.schema import validate_expectation
     from sphconv.plots.figures import validate_figure
 
@@ -365,8 +370,9 @@ def _manifest_problem(m) -> str | None:
             if _wrong_type(scene.get(key), types):
                 return f"has scenes[{i}].{key} = {scene[key]!r:.60}, not a {types.__name__}"
         try:
-            for j, f in enumerate(scene.get("figures") or []):
-                validate_figure(f, f"scenes[{i}].figures[{j}]")
+            if scene.get("figures"):
+                scene["figures"] = [validate_figure(f, f"scenes[{i}].figures[{j}]")
+                                    for j, f in enumerate(scene["figures"])]
             for j, e in enumerate(scene.get("expect") or []):
                 validate_expectation(e, f"scenes[{i}].expect[{j}]")
         except UserError as e:  # ConfigError, naming the entry

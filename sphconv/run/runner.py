@@ -24,16 +24,11 @@ from dataclasses import asdict, dataclass, field
 
 from sphconv.errors import UserError
 from sphconv.results.machine import available_memory
-from sphconv.config.sizes import BYTES_PER_PARTICLE_1D, bytes_per_particle
+from sphconv.config.sizes import bytes_per_particle
 from sphconv.run.study import Case, code_version, compute_group, expand, group_cases
-from sphconv.run.options import matches, parse_particles_filter, select_particles
+from sphconv.run.options import select_particles
 
-__all__ = ["run_study", "RunSummary", "parse_particles_filter", "check_memory",
-           "BYTES_PER_PARTICLE"]
-
-#: Arrays held per particle while a case runs (x, volume, lo, hi, f, exact, grad,
-#: cond, flag, error and temporaries), used for the up-front memory estimate.
-BYTES_PER_PARTICLE = BYTES_PER_PARTICLE_1D  # the 1D figure; sphconv.config.sizes has every dim
+__all__ = ["run_study", "RunSummary", "check_memory", "map_particles"]
 
 
 @dataclass
@@ -63,10 +58,6 @@ class _Run:
     summary: RunSummary = field(default_factory=RunSummary)
 
 
-# --particles: sphconv.run.options (parse_particles_filter is re-exported here)
-_matches = matches
-
-
 def check_memory(unique, allow_large=False):
     """Refuse, with the estimate, a study whose largest case would not fit in memory."""
     if not unique:
@@ -91,7 +82,7 @@ def run_study(study, store, *, force=False, dry_run=False, particles=None,
               allow_large=False, echo=print, progress=None, executor=None) -> RunSummary:
     """Run every case of ``study`` not in ``store``'s cache, then write the tables.
 
-    ``particles``: conditions from :func:`parse_particles_filter`; the matching cases
+    ``particles``: conditions from :func:`sphconv.run.options.parse_particles_filter`; the matching cases
     also write their per-particle values.  ``progress(n_done, n_total, label)`` is
     called after each case.  SIGINT and SIGTERM stop the run after writing the tables
     of what finished.  ``executor`` (None: in this process) runs the groups elsewhere:

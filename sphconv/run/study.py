@@ -44,23 +44,86 @@ from sphconv.threads import limit_threads
 from sphconv.timing import Timing, measure
 
 __all__ = ["Case", "expand", "evaluate_case", "compute_group", "group_cases", "by_windows",
-           "failed_case_row", "code_version"]
+           "failed_case_row", "code_version", "source_hash", "COMPUTING_SOURCES", "NOT_COMPUTING"]
+
+#: The sources whose code computes a row's numbers (its errors, flags, statuses, times,
+#: counts), relative to the package folder (a folder: every ``*.py`` below it), each
+#: with the reason it is here.  :func:`code_version` hashes exactly these, so an edit
+#: of any of them recomputes every case, and an edit elsewhere (the CLI, plots, claims,
+#: analysis, configuration reading, docs) keeps the cache.
+#: ``tests/test_code_version.py`` checks that every sphconv module a case's evaluation
+#: loads is here or in :data:`NOT_COMPUTING`.
+COMPUTING_SOURCES = {
+    "kernels": "the kernel shapes and their normalisation per dimension",
+    "neighbours": "the neighbour windows (1D) and cell lists (2D/3D)",
+    "methods": "the corrections and the two engines that evaluate them",
+    "particles": "the particle positions and volumes of every layout and file",
+    "fields": "the test functions and their exact gradients",
+    "api": "prepare and gradient: engine choice, input checks, singular policies",
+    "plugin": "a user's method: its discovery (fingerprint), runner and pair lists",
+    "run/study.py": "the evaluation of a case into its row",
+    "run/norms.py": "the error norms and the round-off floor",
+    "results/schema.py": "the columns of a row and how a row is built",
+    "results/machine.py": "numba_svml(), which picks the fields' compiled or Python loops",
+    "_jit.py": "the Numba options every kernel is compiled with (fastmath off)",
+    "statuses.py": "the flag bits, statuses and round-off factor a row records",
+    "threads.py": "the thread count a case is timed at (limit_threads)",
+    "timing.py": "the timing loop that gives a row's time columns",
+    "util.py": "the registry lookup that turns a name into a kernel, method or field",
+    "limits.py": "the bounds on sizes and counts that decide whether a case runs",
+    "errors.py": "the error types whose text a failed row records",
+}
+
+#: Sources of modules a case's evaluation loads that do not compute its numbers (paths
+#: as in :data:`COMPUTING_SOURCES`), with the reason; a module loaded while computing a
+#: row that is in neither table fails ``tests/test_code_version.py``.
+NOT_COMPUTING = {
+    "__init__.py": "the package's re-exports of the API (api/, kernels/, ...: hashed there)",
+    "run/__init__.py": "a package docstring",
+    "results/__init__.py": "a package docstring",
+    "compilenote.py": "prints a note while Numba compiles; no value passes through it",
+    "config": "reads a study into frozen Scenes: every setting that reaches a case is a "
+              "field of the Case, so it is in the case's key already",
+    "claims/__init__.py": "validates a study's expectations at load; checked after the run",
+    "claims/schema.py": "the vocabulary of those expectations",
+    "plots/__init__.py": "a package docstring",
+    "plots/figures.py": "validates a study's figure entries at load; drawn after the run",
+    "analysis/__init__.py": "a package docstring",
+    "analysis/series.py": "the series keys the figure and claim entries are checked against",
+}
+
 
 @functools.cache
 def code_version() -> str:
-    """Hash of every source file of the package (:func:`source_hash` of sphconv/): a
-    change to any module, or a module split or renamed, gives a new version, so the
-    cache never serves a case computed by other code.  No list of modules to keep up:
-    a change to plots or the CLI also gives a new version (it recomputes; it is never
-    wrong).  Computed once per process: the code a process runs is the code it loaded."""
-    return source_hash(Path(__file__).resolve().parent.parent)
+    """Hash of the sources that compute a row (:data:`COMPUTING_SOURCES`, by
+    :func:`source_hash`): a change to any of them, or one of their modules split or
+    renamed, gives a new version, so the cache never serves a case computed by other
+    code; a change anywhere else (the CLI, plots, claims, analysis, the reading of
+    the configuration) keeps every cached case.  Computed once per process: the code
+    a process runs is the code it loaded."""
+    return source_hash(Path(__file__).resolve().parent.parent, COMPUTING_SOURCES)
 
 
-def source_hash(root: Path) -> str:
-    """16 hex digits of the SHA-256 of every ``*.py`` below ``root`` (subfolders
-    included), each as its relative path and its bytes, in sorted order of the paths."""
+def source_hash(root: Path, sources=None) -> str:
+    """16 hex digits of the SHA-256 of ``*.py`` files below ``root``, each as its
+    relative path and its bytes, in sorted order of the paths.
+
+    ``sources`` (paths relative to ``root``: a folder stands for every ``*.py`` below
+    it, subfolders included) restricts the files; None takes every ``*.py`` below
+    ``root``.  A listed path that does not exist is a ValueError (a renamed module must
+    not drop out of the hash unnoticed)."""
+    root = Path(root)
+    if sources is None:
+        files = root.rglob("*.py")
+    else:
+        files = []
+        for rel in sources:
+            p = root / rel
+            if not p.exists():
+                raise ValueError(f"source_hash: {p} does not exist")
+            files += p.rglob("*.py") if p.is_dir() else [p]
     h = hashlib.sha256()
-    for rel in sorted(p.relative_to(root).as_posix() for p in root.rglob("*.py")):
+    for rel in sorted({p.relative_to(root).as_posix() for p in files}):
         h.update(rel.encode() + b"\0" + (root / rel).read_bytes() + b"\0")
     return h.hexdigest()[:16]
 
