@@ -26,7 +26,6 @@ from pathlib import Path
 import numpy as np
 
 from sphconv.api.core import bind, prepare
-from sphconv.config.load import Scene, Study
 from sphconv.fields.registry import FIELDS, FieldSpec, make_field
 from sphconv.kernels.shapes import get_kernel
 from sphconv.methods import METHODS, get_method
@@ -212,7 +211,8 @@ Case = make_dataclass(
                             "'case' columns of sphconv.results.schema)."})
 
 
-def _scene_cases(scene: Scene):
+def _scene_cases(scene):
+    """The cases of one scene (a ``sphconv.config.load.Scene``), in table order."""
     entry = (file_entry(scene.dim) if scene.layout == FILE_LAYOUT
              else layout_for(scene.layout, scene.dim))
     vol = scene.volumes or ("uniform" if entry.uniform_volumes else "voronoi")
@@ -237,8 +237,12 @@ def _scene_cases(scene: Scene):
                                     singular=scene.singular)
 
 
-def expand(study: Study):
-    """Return ``(rows, unique)``: (scene name, case) pairs and the merged case -> Timing."""
+def expand(study):
+    """Return ``(rows, unique)`` of a ``sphconv.config.load.Study`` (frozen and validated
+    at its load): (scene name, case) pairs and the merged case -> Timing.
+
+    The Study is taken as it is (not imported: sphconv.config reads the study and
+    imports the executors' names, whose module calls this one)."""
     rows, unique = [], {}
     for scene in study.scenes:
         for case in _scene_cases(scene):
