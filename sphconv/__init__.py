@@ -5,15 +5,22 @@ The public API: ``gradient`` (one call: validate, prepare, evaluate), ``prepare`
 any method or field on them), ``GradientResult``, ``make_particles``, and the registries
 ``KERNELS``, ``METHODS``, ``LAYOUTS`` with their lookups.  Conventions and formulas:
 docs/conventions.md.
+
+``LAYOUTS`` and ``LAYOUTS_ND`` are read-only, live views of the one layout registry,
+``sphconv.particles.LAYOUTS`` (name -> entry, each saying its dims), kept as they were
+before it: ``LAYOUTS`` the layouts built in 1D (so that ``for name in LAYOUTS:
+make_particles(name, a, b, dx)`` builds each), ``LAYOUTS_ND`` those built in d >= 2,
+name -> their :class:`sphconv.particles.Layout` in that dimension.
 """
 from sphconv.api.core import DEFAULT_COND_LIMIT, GradientResult, Prepared, gradient, prepare, run_prepared
 from sphconv.kernels.shapes import KERNELS, get_kernel
 from sphconv.methods import METHODS, get_method
 from sphconv.neighbours import windows
-from sphconv.particles.line import LAYOUTS, make_particles
-from sphconv.particles.box import LAYOUTS_ND
-from sphconv.particles.files import load_particles
+from sphconv.particles import LAYOUTS_ND, layouts_in, load_particles, make_particles
 from sphconv.fields.user import check_function
+
+#: The layouts built in 1D: a view of sphconv.particles.LAYOUTS (see above).
+LAYOUTS = layouts_in(1)
 
 __version__ = "0.1.0"
 __all__ = ["gradient", "prepare", "run_prepared", "Prepared", "GradientResult",

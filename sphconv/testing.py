@@ -146,7 +146,7 @@ def _spacing(meth, d, many=False) -> float:
 def _particles(layout, d, dx):
     """``(x, x_in, vol)``: positions as (n, d), as the API takes them ((n,) in 1D: the line
     engine, the studies' path), and volumes."""
-    from sphconv.particles.line import make_particles
+    from sphconv.particles import make_particles
 
     x, vol = make_particles(layout, 0.0, 1.0, dx, dim=d, seed=1)
     return (x.reshape(-1, 1) if d == 1 else x), x, vol

@@ -336,7 +336,7 @@ def error_classes(x, lo, hi, radius):
     d = x.shape[1]
     lo = [float(v) for v in np.broadcast_to(np.asarray(lo, dtype=np.float64), (d,))]
     hi = [float(v) for v in np.broadcast_to(np.asarray(hi, dtype=np.float64), (d,))]
-    # 2D/3D: a distance within 1e-9 of the radius only touches (sphconv.particles.box.TOUCH)
+    # 2D/3D: a distance within 1e-9 of the radius only touches (sphconv.particles.registry.TOUCH)
     r = radius if d == 1 else radius - radius * 1e-9
     out = []
     for p in x:

@@ -175,10 +175,10 @@ JITTERED = GOOD.replace('dx = {', 'layout = "jittered"\ndx = {')
 
 def test_every_layout_parameter_is_a_scene_key_with_the_registry_default():
     from sphconv.config.load import SCENE_KEYS
-    from sphconv.particles.line import LAYOUTS
+    from sphconv.particles import LAYOUTS
 
-    for lay in LAYOUTS.values():
-        for p in lay.params:
+    for entry in LAYOUTS.values():
+        for p in (p for form in entry.forms for p in form.params):
             assert p.name in SCENE_KEYS
     scene = parse_study(JITTERED).scenes[0]
     assert scene.layout_params == ('{"base": "nodes", "jitter": 0.25}',)  # the defaults

@@ -1,4 +1,4 @@
-"""Python API messages of sphconv.particles.line and sphconv.fields.registry (issue 12, class 7):
+"""Python API messages of sphconv.particles and sphconv.fields.registry (issue 12, class 7):
 every bad argument is a ValueError that names the argument and what is allowed,
 never a TypeError of Python's own ("must be real number, not str"), a message naming
 a private function (``_jittered() got an unexpected keyword argument``) or a silent
@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from sphconv.fields.registry import FIELDS, make_field
-from sphconv.particles.line import get_layout, make_particles, n_intervals, voronoi_volumes
+from sphconv.particles import get_layout, make_particles, n_intervals, voronoi_volumes
 
 X = np.linspace(0.0, 2.0, 5)
 RNG = np.random.default_rng(0)

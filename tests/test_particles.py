@@ -189,24 +189,24 @@ PARAM_SETS = {"jittered": [{"base": "nodes"}, {"base": "cells", "jitter": 0.1}]}
 
 @pytest.mark.parametrize("layout", LAYOUTS)
 def test_registry_count_is_the_number_of_particles_built(layout):
-    entry = sphconv.particles.line.get_layout(layout)
+    entry = sphconv.particles.get_layout(layout)
     for params in PARAM_SETS.get(layout, [{}]):
         x, _ = sphconv.make_particles(layout, 0.0, 2.0, 0.05, seed=1, **params)
         assert x.size == entry.count(40, entry.check_params(params))
 
 
 def test_layout_params_json_is_canonical():
-    lay = sphconv.particles.line.get_layout("jittered")
+    lay = sphconv.particles.get_layout("jittered")
     a = lay.params_json(jitter=0.25, base="nodes")
     assert a == lay.params_json(base="nodes", jitter=0.25) == lay.params_json() == (
         '{"base": "nodes", "jitter": 0.25}')
     assert lay.params_json(jitter=0) == '{"base": "nodes", "jitter": 0.0}'  # numbers as float
-    assert sphconv.particles.line.get_layout("nodes").params_json() == "{}"
+    assert sphconv.particles.get_layout("nodes").params_json() == "{}"
     with pytest.raises(ValueError, match="takes no parameter 'ratio'"):
         lay.params_json(ratio=1.1)
     with pytest.raises(ValueError, match="jitter must be"):
         lay.params_json(jitter=True)  # a bool is not a number (TOML has both)
-    assert sphconv.particles.line.describe_layout_params(a) == "base=nodes, jitter=0.25"
+    assert sphconv.particles.describe_layout_params(a) == "base=nodes, jitter=0.25"
 
 
 def test_undeclared_parameter_is_refused_by_make_particles():
@@ -217,22 +217,26 @@ def test_undeclared_parameter_is_refused_by_make_particles():
 def test_a_new_layout_is_one_registry_entry(monkeypatch):
     """What the module docstring promises: one Layout entry, and make_particles, the
     particle count and the layout_params column all know the new layout."""
-    from sphconv.particles.line import LAYOUTS as REGISTRY, Layout, LayoutParam
+    from sphconv.particles import LAYOUTS as REGISTRY, Layout, LayoutEntry, LayoutParam
     from sphconv.run.study import Case
 
     def stretched(a, b, n, dx, rng, power):
         return a + (b - a) * (np.arange(n + 1) / n) ** power
 
     check = lambda v: float(v)  # noqa: E731 - a minimal check for the test
-    monkeypatch.setitem(REGISTRY, "stretched", Layout(
-        "stretched", stretched, "nodes mapped by t**power",
-        (LayoutParam("power", 1.5, check, "exponent of the map"),)))
+    form = Layout("stretched", stretched, "nodes mapped by t**power",
+                  (LayoutParam("power", 1.5, check, "exponent of the map"),))
+    # a 1D form for a name that has a box form: the one entry gains dim 1
+    monkeypatch.setitem(REGISTRY, "stretched", LayoutEntry(
+        "stretched", (form, *REGISTRY["stretched"].forms)))
+    assert REGISTRY["stretched"].dims == (1, 2, 3)
+    assert "stretched" in sphconv.LAYOUTS and sphconv.LAYOUTS["stretched"] is form
     x, vol = sphconv.make_particles("stretched", 0.0, 2.0, 0.1, power=2.0)
     assert x[0] == 0.0 and x[-1] == 2.0 and np.all(np.diff(x) > 0)
     # voronoi, the default off a grid: 21 half-gaps summed, each rounded once, so the
     # total is within ~21 eps = 4.7e-15 of b - a; 1e-14 leaves a factor of two.
     assert vol.sum() == pytest.approx(2.0, rel=1e-14)
     case = Case("f", "power", "{}", "sph", "cubic_spline", 2.0, 1.0, "stretched",
-                REGISTRY["stretched"].params_json(power=2.0), 0, 1, 0.0, 2.0, "", 0.1,
+                REGISTRY["stretched"].form(1).params_json(power=2.0), 0, 1, 0.0, 2.0, "", 0.1,
                 "voronoi", 1e12, "nan")
     assert case.layout_kwargs == {"power": 2.0} and case.n_particles == x.size

@@ -13,7 +13,7 @@ import sphconv
 import sphconv.api.nd
 from sphconv.particles import box as particles_nd
 from sphconv.limits import MAX_PARTICLES
-from sphconv.particles.line import SpacingTooFine
+from sphconv.particles import SpacingTooFine
 
 EPS = np.finfo(np.float64).eps
 # The stress layouts (ball, stretched, pinched) have tests of their own:
@@ -101,10 +101,10 @@ def test_count_shape_dtype_and_every_particle_inside_the_box(d, box):
 def test_parameters_are_layout_params_sharing_the_1d_names_and_defaults():
     # A study file names a layout parameter once for every layout (one scene key), so an
     # nD parameter with a 1D name must keep the 1D default; the checks are the 1D ones.
-    one_d = sphconv.particles.line.layout_param_defaults()
+    one_d = sphconv.particles.layout_param_defaults(1)
     for lay in sphconv.LAYOUTS_ND.values():
         for p in lay.params:
-            assert isinstance(p, sphconv.particles.line.LayoutParam), (lay.name, p)
+            assert isinstance(p, sphconv.particles.LayoutParam), (lay.name, p)
             assert one_d.get(p.name, p.default) == p.default, (lay.name, p.name)
     assert sphconv.LAYOUTS_ND["jittered"].check_params({}) == {"jitter": 0.25, "base": "nodes"}
     assert (sphconv.LAYOUTS_ND["jittered"].params_json(jitter=0.1, base="cells")

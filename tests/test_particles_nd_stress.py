@@ -13,9 +13,10 @@ import sphconv
 from sphconv.particles import box as particles_nd
 from sphconv.particles import stress as particles_stress
 from sphconv.limits import MAX_PARTICLES
-from sphconv.particles.line import LAYOUTS, SpacingTooFine
+from sphconv.particles import SpacingTooFine, box_ends, layout_param_defaults, n_intervals
 
-ND = particles_nd.LAYOUTS_ND
+ND = sphconv.particles.LAYOUTS_ND
+LAYOUTS = sphconv.LAYOUTS  # the layouts of dim 1
 # (layout, params) of every stress layout, with the parameters that change the set.
 STRESS = [("ball", {}), ("stretched", {"aspect": 2.0}), ("stretched", {"aspect": 0.5}),
           ("pinched", {}), ("pinched", {"twins": "face"}), ("pinched", {"twins": "corner"}),
@@ -29,7 +30,7 @@ BOXES = {2: [(0.0, 2.0, 0.25), (0.0, 2.0, 0.4), ((-1.0, 0.0), (1.0, 3.0), 0.5),
 
 
 def _box(a, b, d):
-    return particles_nd.box(a, b, d)
+    return box_ends(a, b, d)
 
 
 def _fits(layout, params, n):
@@ -46,7 +47,7 @@ def test_count_equals_the_built_size_and_every_particle_is_inside_the_box(d):
     built = 0
     for (a, b, dx), (layout, params) in itertools.product(BOXES[d], STRESS):
         lo, hi = _box(a, b, d)
-        n = particles_nd.n_intervals_nd(lo, hi, dx)
+        n = n_intervals(lo, hi, dx, len(lo))
         if not _fits(layout, params, n):
             continue
         x, vol = sphconv.make_particles(layout, a, b, dx, dim=d, **params)
@@ -100,7 +101,7 @@ def test_ball_classify_against_the_distance_to_the_sphere():
         cls = ND["ball"].classify(x, a, b, radius)
         assert cls.dtype == np.int8 and cls.shape == (x.shape[0],)
         gap = 1.0 - np.hypot(x[:, 0] - 1.5, x[:, 1])
-        # a gap within 1e-9 of the radius only touches (sphconv.particles.box.TOUCH)
+        # a gap within 1e-9 of the radius only touches (sphconv.particles.registry.TOUCH)
         assert np.array_equal(cls, (gap < radius - 1e-9 * radius).astype(np.int8)), radius
         assert set(np.unique(cls)) == {0, 1}  # both classes, never edge_corner
     # The box rule would call the particles near (1.5, +-1) face and more: the ball's
@@ -223,10 +224,10 @@ def test_pinched_refuses_twins_the_float64_grid_cannot_separate_and_few_interval
 
 
 def test_parameter_names_are_one_set_across_dims():
-    names = particles_nd.layout_param_defaults_nd()
+    names = layout_param_defaults()
     assert names["gap"] == LAYOUTS["pinched"].check_params({})["gap"] == 1e-12
     assert names["aspect"] == 4.0 and names["twins"] == "centre"
-    assert list(names)[:4] == list(sphconv.particles.line.layout_param_defaults())
+    assert list(names)[:4] == list(layout_param_defaults(1))
     assert ND["pinched"].params_json(twins="all") == '{"gap": 1e-12, "twins": "all"}'
 
 

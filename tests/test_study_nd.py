@@ -302,10 +302,10 @@ def test_lattice_classes_are_symmetric_when_the_support_is_a_whole_number_of_dx(
     """kappa eta = 6 on nodes of [0, 2]^2 at dx = 0.1: the particles 6 dx from a face only
     touch it, at the low face and at the high one alike: 9 x 9 interior particles."""
     import sphconv
-    from sphconv.particles.box import layout_for
+    from sphconv.particles import get_layout
 
     x, _ = sphconv.make_particles("nodes", 0.0, 2.0, 0.1, dim=2)
-    cls = layout_for("nodes", 2).classify(x, (0.0, 0.0), (2.0, 2.0), 2.0 * 3.0 * 0.1)
+    cls = get_layout("nodes", 2).classify(x, (0.0, 0.0), (2.0, 2.0), 2.0 * 3.0 * 0.1)
     assert int((cls == 0).sum()) == 81
     ref = error_classes(x, (0.0, 0.0), (2.0, 2.0), 2.0 * 3.0 * 0.1)
     assert (np.asarray(["interior", "face", "edge_corner"])[cls] == ref).all()

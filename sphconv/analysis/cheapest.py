@@ -15,7 +15,7 @@ import pandas as pd
 
 from sphconv.analysis.slopes import series_keys, work_precision
 from sphconv.plots.figures import key_text
-from sphconv.particles.line import describe_layout_params
+from sphconv.particles import describe_layout_params
 from sphconv.statuses import BROKEN_STATUSES
 from sphconv.util import fmt_value
 

@@ -13,13 +13,13 @@ from __future__ import annotations
 import json
 
 from sphconv.results.schema import SERIES_KEYS
-from sphconv.particles.box import layout_param_defaults_nd
+from sphconv.particles import layout_param_defaults
 
 __all__ = ["LAYOUT_PARAM_KEYS", "LAYOUT_PARAMS_COLUMN", "reader_keys", "expand_layout_params"]
 
 #: The layout parameters a selection may name and a legend may show: every parameter
-#: of every layout of the registry (sphconv.particles.line.LAYOUTS), in registry order.
-LAYOUT_PARAM_KEYS = tuple(layout_param_defaults_nd())
+#: of every layout of the registry (sphconv.particles.LAYOUTS), in registry order.
+LAYOUT_PARAM_KEYS = tuple(layout_param_defaults())
 #: The JSON column that may hold them ({"jitter": 0.25, ...}).
 LAYOUT_PARAMS_COLUMN = "layout_params"
 

@@ -250,8 +250,8 @@ def _registry() -> dict:
     from sphconv.fields.registry import FIELDS
     from sphconv.kernels.shapes import KERNELS
     from sphconv.methods import METHODS
-    from sphconv.particles.line import LAYOUTS
-    from sphconv.particles.box import LAYOUTS_ND
+    from sphconv.particles import LAYOUTS_ND, layouts_in
+    LAYOUTS = layouts_in(1)
 
     from sphconv.plugin.run import installed_methods
 

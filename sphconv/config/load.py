@@ -21,7 +21,7 @@ File layout (the README's configuration reference explains every key)::
     [defaults]         any scene setting below, applied to every scene
     [[scenes]]         name, title, description, functions, methods, eta, dx,
                        domain, layout and its parameters (jitter, base, ratio,
-                       gap: see sphconv.particles.line.LAYOUTS; or particle files,
+                       gap: see sphconv.particles.LAYOUTS; or particle files,
                        layout = { file(s) = ... }: sphconv.particles.file_scenes), seeds, kernel,
                        kappa, volumes, cond_limit, singular, timing, figures, expect
 """
@@ -48,8 +48,7 @@ from sphconv.kernels.shapes import KERNELS
 from sphconv.limits import (MAX_BUDGET_S, MAX_REPEATS, MAX_RETRIES, MAX_ROWS, MAX_STUDY_BYTES,
                      MAX_WORKERS)
 from sphconv.particles.file_scenes import file_layout
-from sphconv.particles.line import LAYOUTS
-from sphconv.particles.box import LAYOUTS_ND, layout_param_defaults_nd
+from sphconv.particles import LAYOUTS_ND, layout_param_defaults, layouts_in
 from sphconv.plugin.discover import add_study_folder
 from sphconv.config.sizes import check_product, check_support, dx_levels, scene_rows
 from sphconv.timing import Timing
@@ -102,9 +101,9 @@ class Study:
 # adds the path of the file to every ConfigError raised while it reads one.
 
 #: The parameters of every layout are scene keys of their own (jitter, base, ratio, gap,
-#: aspect, twins): the layout registries (sphconv.particles.line.LAYOUTS, particles_nd.
-#: LAYOUTS_ND) declare them with their defaults.
-_LAYOUT_KEYS = layout_param_defaults_nd()
+#: aspect, twins): the layout registry (sphconv.particles.LAYOUTS)
+#: declares them with their defaults.
+_LAYOUT_KEYS = layout_param_defaults()
 SCENE_KEYS = ("name", "title", "description", "dim", "functions", "methods", "eta", "dx",
               "domain",
               "layout", *_LAYOUT_KEYS, "seeds", "kernel", "kappa", "volumes",
@@ -164,7 +163,7 @@ def _check_defaults(defaults: dict) -> None:
     """Check, at ``defaults.<key>``, every [defaults] setting that needs no scene to be
     checked: a default that every scene overrides is never used, but a typo in it is
     still an error.  (eta, dx and singular depend on the scene: checked where used.)"""
-    params = {p.name: p for lay in (*LAYOUTS_ND.values(), *LAYOUTS.values())
+    params = {p.name: p for lay in (*LAYOUTS_ND.values(), *layouts_in(1).values())
               for p in lay.params}
     checks = {"timing": lambda v, key: _timing(key, v),  # functions: dim checked per scene
               "functions": lambda v, key: setting.functions(v, key, dim=None),
@@ -173,7 +172,7 @@ def _check_defaults(defaults: dict) -> None:
               "volumes": lambda v, key: choice(v, key, ("uniform", "voronoi", "shepard"),
                                                "volume rule"),
               "layout": lambda v, key: None if isinstance(v, dict) else choice(  # files:
-                  v, key, {**LAYOUTS_ND, **LAYOUTS}, "layout"),  # checked per scene
+                  v, key, {**LAYOUTS_ND, **layouts_in(1)}, "layout"),  # checked per scene
               "kappa": setting.positive,
               "cond_limit": setting.positive,
               **{name: (lambda p: lambda v, key: setting.param_values(p, v, key))(p)

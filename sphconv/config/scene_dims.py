@@ -9,7 +9,7 @@ In 1D every check here gives what sphconv.config.scene gave before 2D and 3D exi
 * :func:`box`      ``domain = [a, b]`` (every axis) or ``[[a_0, b_0], [a_1, b_1], ...]``
                    (one interval per axis, 2D and 3D only): returns ``(lo, hi)`` tuples;
 * :func:`layout`   the registry entry of the layout in this dimension
-                   (:func:`sphconv.particles.box.layout_for`);
+                   (:func:`sphconv.particles.get_layout`);
 * :func:`volumes`  uniform or voronoi in 1D, uniform or shepard in 2D and 3D;
 * :func:`methods_in` every method of the scene runs in ``dim`` (``Method.dims``);
 * :func:`singular_in` the singular policy applies in ``dim``: 2D and 3D have only
@@ -19,7 +19,7 @@ from __future__ import annotations
 
 from sphconv.config import scene as setting
 from sphconv.methods import get_method
-from sphconv.particles.box import DIMS, LAYOUTS_ND, layout_for
+from sphconv.particles import DIMS, LAYOUTS_ND, get_layout
 from sphconv.config.validate import choice, fail, integer
 
 __all__ = ["dim", "box", "layout", "volumes", "methods_in", "singular_in"]
@@ -53,7 +53,7 @@ def layout(v, key, d: int):
     if not isinstance(v, str):
         fail(key, f"expected a layout name; got {v!r:.80}")
     try:
-        return layout_for(v, d)
+        return get_layout(v, d)
     except ValueError as e:
         fail(key, str(e))
 

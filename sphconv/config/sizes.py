@@ -24,8 +24,7 @@ import json
 import math
 
 from sphconv.limits import MAX_DX_LEVELS, MAX_ROWS
-from sphconv.particles.line import SpacingTooFine, n_intervals
-from sphconv.particles.box import n_intervals_nd
+from sphconv.particles import SpacingTooFine, n_intervals
 from sphconv.config.validate import check_keys, fail, integer, listed, number
 
 __all__ = ["dx_levels", "check_product", "check_support", "scene_rows", "bytes_per_particle",
@@ -35,7 +34,7 @@ __all__ = ["dx_levels", "check_product", "check_support", "scene_rows", "bytes_p
 def dx_levels(key: str, v, domain, layout, layout_params) -> tuple[float, ...]:
     """The spacings of ``v`` (a list, or a ``{ start, ratio, levels }`` rule at ``key``),
     each checked on ``domain`` (``(a, b)``, or ``(lo, hi)`` tuples per axis in 2D and 3D)
-    by :func:`sphconv.particles.line.n_intervals` (per axis) and by the
+    by :func:`sphconv.particles.n_intervals` (per axis) and by the
     ``layout`` entry's ``check_size`` for every JSON text of ``layout_params``.
 
     A failing list item is named ``key[i]``.  A rule blames ``key.start`` for its first
@@ -81,7 +80,7 @@ def _check_level(domain, d, layout, layout_params) -> None:
     """``domain``: ``(a, b)`` in 1D, ``(lo, hi)`` tuples per axis in 2D and 3D."""
     a, b = domain
     try:
-        n = n_intervals_nd(a, b, d) if isinstance(a, tuple) else n_intervals(a, b, d)
+        n = n_intervals(a, b, d, len(a) if isinstance(a, tuple) else 1)
     except SpacingTooFine as e:
         raise _TooMany(str(e)) from None
     for text in layout_params:

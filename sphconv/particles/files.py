@@ -32,6 +32,7 @@ positions), the volumes alongside; in 2D and 3D in the file's order.
 from __future__ import annotations
 
 import hashlib
+import json
 import math
 import os
 import sys
@@ -40,6 +41,8 @@ from pathlib import Path
 import numpy as np
 
 from sphconv.limits import MAX_PARTICLES
+from sphconv.particles.registry import Layout
+from sphconv.particles.volumes import voronoi_volumes
 from sphconv.util import did_you_mean
 
 __all__ = ["load_particles", "MIN_PARTICLES", "SUFFIXES", "FILE_LAYOUT", "file_sha256",
@@ -281,11 +284,9 @@ def mean_spacing(n: int, lo, hi) -> float:
 
 def default_volumes(x, lo, hi, rule: str) -> np.ndarray:
     """Volumes by ``rule``: ``uniform`` = box volume / N for every particle, ``voronoi``
-    (1D, x sorted) = half-gaps clipped to [lo, hi] (``sphconv.particles.line.voronoi_volumes``)."""
+    (1D, x sorted) = half-gaps clipped to [lo, hi] (``sphconv.particles.volumes.voronoi_volumes``)."""
     n = x.shape[0]
     if rule == "voronoi":
-        from sphconv.particles.line import voronoi_volumes
-
         return voronoi_volumes(x, float(np.ravel(lo)[0]), float(np.ravel(hi)[0]))
     return np.full(n, box_volume(lo, hi) / n)
 
@@ -328,8 +329,6 @@ def resolve(rel: str, sha: str) -> Path:
 
 def _level(case) -> dict:
     """The file entry of the case's level: the one whose dx is the case's."""
-    import json
-
     files = json.loads(case.layout_params)["files"]
     for entry in files:
         if entry["dx"] == case.dx:
@@ -357,9 +356,9 @@ def case_particles(case):
 
 
 def file_entry(dim: int):
-    """The layout entry of particle files in ``dim``: not in the registries (no name to
+    """The layout form of particle files in ``dim``: not in the registry (no name to
     give ``layout =``), used for the error classes: the box rule on the scene's domain
-    (``Layout.classify`` in 1D, ``LayoutND.classify`` in 2D and 3D)."""
+    (``Layout.classify`` of an interval form in 1D, of a box form in 2D and 3D)."""
     return _ENTRIES[dim]
 
 
@@ -368,12 +367,9 @@ def _no_build(*args, **kwargs):
 
 
 def _entries():
-    from sphconv.particles.line import Layout
-    from sphconv.particles.box import LayoutND
-
     doc = "particles read from files (layout = { file = ... })"
     one = Layout(FILE_LAYOUT, _no_build, doc, count=lambda n, p: 0)
-    nd = LayoutND(FILE_LAYOUT, _no_build, doc, count=lambda n, p: 0, dims=(2, 3))
+    nd = Layout(FILE_LAYOUT, _no_build, doc, count=lambda n, p: 0, dims=(2, 3))
     return {1: one, 2: nd, 3: nd}
 
 

@@ -2,7 +2,7 @@
 ``pinched``, their builders, exact counts, limits and the ball's own error classes.
 
 The registry entries (and the contract every layout keeps: x float64 (N, d) inside the
-closed box, volumes, order) are in :mod:`sphconv.particles.box`, whose docstring
+closed box, volumes, order) are in :mod:`sphconv.particles.box` (registered in :data:`sphconv.particles.LAYOUTS`), whose docstring
 describes each layout; this module holds the arithmetic behind them.  ``n`` is the
 tuple of per-axis interval counts ``(b_k - a_k) / dx``, ``a`` and ``b`` the box ends.
 
@@ -22,11 +22,12 @@ import math
 import numpy as np
 
 from sphconv.limits import MAX_INTERVALS, MAX_PARTICLES
-from sphconv.particles.line import SpacingTooFine, _nodes
+from sphconv.particles.interval import interval_nodes
+from sphconv.particles.spacing import SpacingTooFine
 
 __all__ = ["ball_count", "ball_limit", "ball", "ball_classify", "stretched_intervals",
-           "stretched_limit", "stretched_count", "stretched", "stretched_volume", "twin_nodes", "pinched_count",
-           "pinched_limit", "pinched"]
+           "stretched_limit", "stretched_count", "stretched", "stretched_volume", "twin_nodes",
+           "pinched_count", "pinched_limit", "pinched"]
 
 
 def _grid(coords) -> np.ndarray:
@@ -37,7 +38,7 @@ def _grid(coords) -> np.ndarray:
 
 def _positions(a, b, n, dx, idx) -> np.ndarray:
     """Node positions ``a_k + i_k dx`` of the (N, d) int indices ``idx`` (i_k = n_k gives
-    b_k exactly, as :func:`sphconv.particles.line._nodes`)."""
+    b_k exactly, as :func:`sphconv.particles.interval.interval_nodes`)."""
     x = np.asarray(a, dtype=np.float64) + dx * idx.astype(np.float64)
     for k in range(idx.shape[1]):
         x[idx[:, k] == n[k], k] = b[k]
@@ -131,7 +132,7 @@ def ball_classify(x, lo, hi, radius) -> np.ndarray:
 def stretched_intervals(n, aspect: float) -> tuple[int, ...]:
     """The per-axis interval counts of the stretched lattice: ``n_0`` on axis 0 (dx),
     ``n_k / aspect`` on the others (spacing ``aspect dx``), which must be a whole number
-    >= 1 (within 1e-9 relative, as :func:`sphconv.particles.line.n_intervals`) and at most
+    >= 1 (within 1e-9 relative, as :func:`sphconv.particles.spacing.n_intervals`) and at most
     :data:`sphconv.limits.MAX_INTERVALS`; ValueError naming the axis otherwise."""
     out = [int(n[0])]
     for k in range(1, len(n)):
@@ -169,7 +170,7 @@ def stretched(a, b, n, dx, rng, aspect):
     aspect`` (the last node of each axis set to b_k), axis 0 fastest."""
     m = stretched_intervals(n, aspect)
     step = [dx] + [aspect * dx] * (len(n) - 1)
-    return _grid([_nodes(a[k], b[k], m[k], step[k], rng) for k in range(len(n))])
+    return _grid([interval_nodes(a[k], b[k], m[k], step[k], rng) for k in range(len(n))])
 
 
 # ------------------------------------------------------------------ pinched
@@ -204,7 +205,7 @@ def pinched(a, b, n, dx, rng, gap, twins):
     to the rounding of the coordinates.  ValueError when a twin rounds onto its node
     (``gap dx`` below the float64 resolution there)."""
     d = len(n)
-    x = _grid([_nodes(a[k], b[k], n[k], dx, rng) for k in range(d)])
+    x = _grid([interval_nodes(a[k], b[k], n[k], dx, rng) for k in range(d)])
     strides = np.cumprod([1] + [k + 1 for k in n[:-1]])
     rows = [int(np.dot(idx, strides)) for idx in twin_nodes(n, twins)]
     twin = x[rows] + gap * dx / math.sqrt(d)

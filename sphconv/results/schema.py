@@ -27,7 +27,7 @@ of an older version to this one, step by step:
 
 1 -> 2  the layout parameters ``jitter``, ``ratio``, ``base``, ``gap`` (one column each,
         filled for every layout) became one column ``layout_params``: the JSON of the
-        parameters the row's layout declares (``sphconv.particles.line``), e.g.
+        parameters the row's layout declares (``sphconv.particles``), e.g.
         ``{"base": "nodes", "jitter": 0.25}``, ``{}`` for nodes.
 2 -> 3  calibrated timing (``sphconv.timing``): new columns ``loops`` (evaluations per
         timed sample; 1 in older tables, where each sample was one call) and
@@ -220,7 +220,7 @@ V1_LAYOUT_COLUMNS = ("jitter", "ratio", "base", "gap")
 
 def _v1_layout_params(df):
     """1 -> 2: jitter, ratio, base, gap -> layout_params, by each layout's parameters."""
-    from sphconv.particles.line import get_layout
+    from sphconv.particles import get_layout
 
     old = [c for c in V1_LAYOUT_COLUMNS if c in df.columns]
     if "layout" not in df.columns or "layout_params" in df.columns:

@@ -33,8 +33,8 @@ def _name_choices() -> dict:
     from sphconv.kernels.shapes import KERNELS
     from sphconv.methods import METHODS
     from sphconv.particles.files import FILE_LAYOUT
-    from sphconv.particles.line import LAYOUTS
-    from sphconv.particles.box import LAYOUTS_ND
+    from sphconv.particles import LAYOUTS_ND, layouts_in
+    LAYOUTS = layouts_in(1)
     from sphconv.plugin.discover import entry_point_names
     from sphconv.api.policy import POLICIES
 
@@ -46,8 +46,8 @@ def _name_choices() -> dict:
 
 def _layout_params() -> dict:
     """Layout parameter name -> its ``LayoutParam`` (the first layout declaring it)."""
-    from sphconv.particles.line import LAYOUTS
-    from sphconv.particles.box import LAYOUTS_ND
+    from sphconv.particles import LAYOUTS_ND, layouts_in
+    LAYOUTS = layouts_in(1)
 
     out: dict = {}
     for lay in (*LAYOUTS.values(), *LAYOUTS_ND.values()):

@@ -32,8 +32,7 @@ from sphconv.kernels.shapes import get_kernel
 from sphconv.methods import METHODS, get_method
 from sphconv.run.norms import error_norms, roundoff_floor
 from sphconv.particles.files import FILE_LAYOUT, case_count, case_particles, file_entry
-from sphconv.particles.line import make_particles, n_intervals
-from sphconv.particles.box import layout_for, n_intervals_nd, shepard_volumes
+from sphconv.particles import get_layout, make_particles, n_intervals, shepard_volumes
 from sphconv.plugin.pairs import pair_list_bytes
 from sphconv.plugin.discover import plugin_fingerprint
 from sphconv.api.policy import apply_policy
@@ -95,7 +94,7 @@ class _CaseMethods:
         """The layout's registry entry in this case's dimension (particle files: theirs)."""
         if self.layout == FILE_LAYOUT:
             return file_entry(self.dim)
-        return layout_for(self.layout, self.dim)
+        return get_layout(self.layout, self.dim)
 
     @property
     def windows_key(self) -> tuple:
@@ -111,7 +110,7 @@ class _CaseMethods:
         if self.layout == FILE_LAYOUT:  # recorded in layout_params when the study loaded
             return case_count(self)
         lo, hi = self.lo_hi
-        n = n_intervals(lo, hi, self.dx) if self.dim == 1 else n_intervals_nd(lo, hi, self.dx)
+        n = n_intervals(lo, hi, self.dx, self.dim)
         return self.layout_entry.count(n, self.layout_kwargs)
 
     def memory(self) -> int:
@@ -151,7 +150,7 @@ Case = make_dataclass(
 
 def _scene_cases(scene: Scene):
     entry = (file_entry(scene.dim) if scene.layout == FILE_LAYOUT
-             else layout_for(scene.layout, scene.dim))
+             else get_layout(scene.layout, scene.dim))
     vol = scene.volumes or ("uniform" if entry.uniform_volumes else "voronoi")
     box = json.dumps([list(ab) for ab in scene.box]) if scene.dim > 1 else ""
     for fspec in scene.functions:
