@@ -36,7 +36,7 @@ from numba import config, njit, types
 from numba.core import cgutils
 from numba.extending import NativeValue, intrinsic, models, register_model, unbox
 
-__all__ = ["jit", "OPTIONS", "JIT_OPTIONS", "NativeFunction", "native_call", "address_of",
+__all__ = ["jit", "numba_svml", "OPTIONS", "JIT_OPTIONS", "NativeFunction", "native_call", "address_of",
            "call_native"]
 
 OPTIONS = {"cache": True, "error_model": "numpy", "fastmath": False}
@@ -84,6 +84,13 @@ def jit(fn: Callable | None = None, *, parallel: bool = False, inline: bool = Fa
 _NO_LOCATOR = "no locator available"
 #: What the fallback did, once per process: None (not needed yet), a directory, or "".
 _fallback_state: list = [None]
+
+
+def numba_svml() -> bool:
+    """Whether Numba vectorises math functions with Intel SVML (not the C library): the
+    test functions then call libm from the interpreter (``sphconv.fields.ops``), and the
+    manifest records it (``sphconv.results.machine``)."""
+    return bool(getattr(config, "USING_SVML", False))
 
 
 def _decorate(f, opts):

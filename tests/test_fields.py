@@ -1,6 +1,6 @@
 """The test functions: pinned values, exact derivatives, the same bits on every machine.
 
-See the docstring of sphconv/fields/registry.py for which operations the evaluators use and
+See the docstring of sphconv/fields/ops.py for which operations the evaluators use and
 which of their results are machine-independent.
 """
 import math
@@ -10,7 +10,8 @@ import platform
 import numpy as np
 import pytest
 
-from sphconv.fields.registry import FIELDS, _ipow, _libm, _libm_loop, make_field
+from sphconv.fields.ops import ipow as _ipow, libm as _libm, libm_loop as _libm_loop
+from sphconv.fields.registry import FIELDS, make_field
 from sphconv.results.machine import machine_info
 
 EPS = np.finfo(np.float64).eps

@@ -1,4 +1,4 @@
-"""The test functions of x in d = 1, 2, 3 (sphconv/fields/functions.py): exact gradients, the
+"""The test functions of x in d = 1, 2, 3 (sphconv/fields/anydim.py): exact gradients, the
 documented order of operations bit for bit, pinned values, parameter and shape checks,
 labels, and the scene setting that refuses a function of the wrong dimension."""
 import math
@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 
 from sphconv.errors import ConfigError
-from sphconv.fields.registry import FIELDS, _ipow, make_field
-from sphconv.fields.functions import unit_normal
+from sphconv.fields.anydim import unit_normal
+from sphconv.fields.ops import ipow as _ipow
+from sphconv.fields.registry import FIELDS, make_field
 from sphconv.config.scene import functions
 
 EPS = np.finfo(np.float64).eps
@@ -28,7 +29,7 @@ def _points(d, n=40, seed=1):
 
 # ------------------------------------------------- the documented order, bit for bit
 # Python floats and the math module (the same C library _libm calls), one operation
-# at a time in the order the docstring of sphconv/fields/functions.py gives.
+# at a time in the order the docstring of sphconv/fields/anydim.py gives.
 
 def _ref_pow(r, p):
     out = 1.0 if p == 0 else r
@@ -238,7 +239,7 @@ def test_mono_gradient_matches_complex_step(i):
 # ---------------------------------------------------------------- pinned values
 # (name, params, x, f, grad) as float.hex: mono is IEEE products and sums only (the same
 # on every machine); the others call the C library (the same for glibc on CPUs with
-# FMA and AVX2, see the docstring of sphconv/fields/registry.py).  Do not edit them to pass: a
+# FMA and AVX2, see the docstring of sphconv/fields/ops.py).  Do not edit them to pass: a
 # change moves every nD table.
 PINNED = [
     ("mono", {"terms": C3}, [0.3, 1.7, 1.1],
@@ -441,13 +442,26 @@ def test_sphconv_list_shows_the_nd_functions():
     assert all(f"  {n} " in out for n in ND)
 
 
-def test_fields_nd_imports_first_and_registers_every_function():
-    code = ("import sphconv.fields.functions as nd; from sphconv.fields.registry import FIELDS; "
-            "assert [e[0] for e in nd.ENTRIES] == list(FIELDS)[5:]; print('ok')")
+@pytest.mark.parametrize("first", ["sphconv.fields.anydim", "sphconv.fields.interval",
+                                   "sphconv.fields.registry", "sphconv.fields.ops"])
+def test_any_fields_module_imported_first_fills_the_one_registry(first):
+    code = (f"import {first}; import sphconv.fields.anydim as nd, sphconv.fields.interval as one; "
+            "from sphconv.fields.registry import FIELDS; "
+            "assert [f.name for f in (*one.FIELDS, *nd.FIELDS)] == list(FIELDS); "
+            "assert all(FIELDS[f.name] is f for f in (*one.FIELDS, *nd.FIELDS)); print('ok')")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          timeout=120)
     assert out.stdout.strip() == "ok", out.stderr
-    assert _ipow(np.array([2.0]), 3)[0] == 8.0  # sphconv.fields.registry' own helper is still there
+    assert _ipow(np.array([2.0]), 3)[0] == 8.0
+
+
+def test_every_field_declares_its_dims_and_checks():
+    from sphconv.fields.registry import register
+    for name, f in FIELDS.items():
+        assert f.dims in ((1,), (1, 2, 3)) and f.check is not None, name
+        assert (f.dims_of is None) == (f.dims == (1,)), name
+    with pytest.raises(ValueError, match="already registered"):
+        register(FIELDS["mono"])
 
 
 def test_scene_functions_dim_none_skips_the_dim_check():

@@ -22,7 +22,7 @@ FUNCS = '''
 import numpy as np
 
 def quad(x, c0=0.0, c1=1.0, c2=1.0):
-    # the operations of the built-in poly's Horner loop, in its order (sphconv.fields.registry._poly)
+    # the operations of the built-in poly's Horner loop, in its order (sphconv.fields.interval._poly)
     f = (c2 * x + c1) * x + c0
     d = c2 * x + (c2 * x + c1)
     return f, d

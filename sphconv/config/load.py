@@ -22,7 +22,7 @@ File layout (the README's configuration reference explains every key)::
     [[scenes]]         name, title, description, functions, methods, eta, dx,
                        domain, layout and its parameters (jitter, base, ratio,
                        gap: see sphconv.particles.LAYOUTS; or particle files,
-                       layout = { file(s) = ... }: sphconv.particles.file_scenes), seeds, kernel,
+                       layout = { file(s) = ... }: sphconv.config.particle_files), seeds, kernel,
                        kappa, volumes, cond_limit, singular, timing, figures, expect
 """
 from __future__ import annotations
@@ -47,7 +47,7 @@ from sphconv.fields.registry import FieldSpec
 from sphconv.kernels.shapes import KERNELS
 from sphconv.limits import (MAX_BUDGET_S, MAX_REPEATS, MAX_RETRIES, MAX_ROWS, MAX_STUDY_BYTES,
                      MAX_WORKERS)
-from sphconv.particles.file_scenes import file_layout
+from sphconv.config.particle_files import file_layout
 from sphconv.particles import LAYOUTS_ND, layout_param_defaults, layouts_in
 from sphconv.plugin.discover import add_study_folder
 from sphconv.config.sizes import check_product, check_support, dx_levels, scene_rows
@@ -236,7 +236,7 @@ def _scene(i, raw, defaults, path="<string>"):
     methods = setting.methods(merged["methods"], k("methods"))
     setting_dim.methods_in(methods, k("methods"), dim)
     kernels = setting.kernels(merged["kernel"], k("kernel"))
-    files = isinstance(merged["layout"], dict)  # particle files: sphconv.particles.file_scenes
+    files = isinstance(merged["layout"], dict)  # particle files: sphconv.config.particle_files
     layout = None if files else setting_dim.layout(merged["layout"], k("layout"), dim)
     seeds = setting.seeds(merged["seeds"], k("seeds"))
     kappa = setting.positive(merged.get("kappa"), k("kappa"))

@@ -1,180 +1,63 @@
-"""Analytic test functions with exact derivatives, and their registry.
+"""The one registry of analytic test functions, in every dimension, and its lookups.
 
 Contract
 --------
-``FIELDS[name]`` is a ``Field`` with ``params`` (the allowed parameters and their
-defaults), ``dims`` (the dimensions it accepts) and ``evaluate(x, **params)``.  The
-functions below have ``dims = (1,)``: ``evaluate`` returns ``(f, dfdx)``, two float64
-arrays of the shape of ``x`` (any shape, element by element).  The functions of x in
-d = 1, 2, 3 (``mono``, ``waves``, ``sinexp``, ``front``, ``bump``) have
-``dims = (1, 2, 3)`` and live in :mod:`sphconv.fields.functions` (their formulas, parameters
-and order of operations are in its docstring): ``evaluate`` takes x of shape (N, d)
-and returns f (N,) and the gradient (N, d).  ``make_field(name, label=None, **params)``
-validates the parameters and returns a ``FieldSpec`` whose ``label`` is stable (it
-names the case in tables and figures; a ``label`` given replaces the generated one),
-whose ``dims`` are the dimensions it accepts with these parameters and whose call
-checks the shape of x.  A ``name`` of the form ``"package.module:function"`` is a
-user's function instead (contract, check and label: :mod:`sphconv.fields.user`).
+``FIELDS[name]`` is a :class:`Field` with ``params`` (the allowed parameters and their
+defaults), ``dims`` (the dimensions it accepts), ``formula`` and ``evaluate(x,
+**params) -> (f, gradient)``.  The package fills it (``sphconv/fields/__init__.py``),
+in this order, with the functions of one variable (:mod:`sphconv.fields.interval`:
+``power``, ``poly``, ``sin``, ``exp``, ``tanh``; ``dims = (1,)``, ``x`` of any shape,
+element by element) and those of x in d = 1, 2, 3 (:mod:`sphconv.fields.anydim`:
+``mono``, ``waves``, ``sinexp``, ``front``, ``bump``; ``x`` of shape (N, d), f (N,) and
+the gradient (N, d)).  Each entry brings its own parameter check (``Field.check``) and,
+when the lengths of its parameters fix the dimension, ``Field.dims_of``.
 
-* ``power``  scale * (x - c)^p + offset        p a whole number >= 0
-* ``poly``   sum_k coeffs[k] (x - c)^k
-* ``sin``    scale * sin(k x + phase) + offset
-* ``exp``    scale * exp(k (x - c)) + offset
-* ``tanh``   scale * tanh((x - c) / width) + offset, a front of the given width
+``make_field(name, label=None, **params)`` validates the parameters and returns a
+:class:`FieldSpec` whose ``label`` is stable (it names the case in tables and figures; a
+``label`` given replaces the generated one), whose ``dims`` are the dimensions it
+accepts with these parameters and whose call checks x.  A ``name`` of the form
+``"package.module:function"`` is a user's function instead (contract, check and label:
+:mod:`sphconv.fields.user`; told apart by ``sphconv.plugin.discover.is_spec``).
 
-To add a function, write its evaluator and add one ``Field`` line to ``FIELDS``.  Use
-only the operations listed below, so that its values stay the same on every machine.
+Every function keeps to the operations of :mod:`sphconv.fields.ops`, so that its values
+are the same on every machine (that module's docstring says how far).
 
-The same values on every machine
---------------------------------
-NumPy picks SIMD code for many float64 ufuncs at run time from the CPU's instruction
-sets (``np.power``, ``np.sin``, ``np.cos``, ``np.exp``, ``np.tanh`` among them; AVX-512
-CPUs get their own versions), and those are not the C library's functions: on an
-AVX-512 CPU ``np.power(x - 1, 3)`` differed from ``pow`` in 488 of the 20481 values of
-the paper's finest level, and ``np.exp`` / ``np.tanh`` from ``exp`` / ``tanh`` in 5% /
-27% of random arguments in [-5, 5].  The evaluators here therefore use only:
-
-* IEEE-754 float64 ``+ - * /``, one NumPy ufunc each (never fused into an FMA).  Each
-  is correctly rounded, so its result does not depend on the CPU, the SIMD width, the
-  compiler or the library: **machine-independent**.
-* Whole-number powers by repeated multiplication from the left (``_ipow``):
-  ``r^0 = 1``, ``r^1 = r``, ``r^p = (((r * r) * r) ...) * r`` with p - 1 products.
-  ``power`` evaluates ``r = x - c``, f as ``scale * r^p + offset`` and f' as
-  ``(scale * p) * r^(p-1)``, in that order; ``poly`` evaluates f and f' together by
-  Horner's scheme (``d = d * r + f; f = f * r + coeffs[k]`` from the top coefficient).
-  Multiplication and addition only: **machine-independent**.
-* ``sin``, ``cos``, ``exp``, ``tanh`` through the C library's scalar functions, one call
-  per element (``_libm``: a jitted loop over ``math.sin`` etc., which Numba compiles to
-  calls of libm with fastmath off; the same loop run by the interpreter if Numba uses
-  Intel SVML, which would vectorise it into SVML's own functions, see ``_SVML``).  The
-  arguments (``k x + phase``, ``k (x - c)``, ``(x - c) / width``) and everything after
-  the call are IEEE arithmetic as above.  These values are **the same for the same C
-  library on CPUs with the same FMA support**, not beyond: libm's functions are not
-  correctly rounded everywhere (glibc 2.36's tanh is not in 5% of arguments in
-  [-10, 10]), another libm or version may round differently, and glibc chooses at load time
-  between builds of sin, cos, exp and expm1 (behind tanh) for CPUs with and without
-  FMA + AVX2 -- with that choice forced to the non-FMA build, glibc 2.36 gave different
-  sin, cos, exp and tanh in 170 to 296 of 400000 arguments.  The manifest records the
-  C library (``libc``), the CPU's flags (``cpu_flags``, ``fma`` and ``avx2`` among them)
-  and ``numba_svml``, see ``sphconv.results.machine``.
-
-So ``power`` and ``poly`` -- every function of the paper study -- give the same bits on
-every IEEE-754 machine; ``sin``, ``exp`` and ``tanh`` give the same bits for a given C
-library on x86-64 CPUs with FMA and AVX2 (most made since 2015, every AVX-512 CPU).  tests/test_fields.py pins values of each.
+Imports run one way: this module imports :mod:`sphconv.fields.user` and
+:mod:`sphconv.plugin.discover` (neither imports sphconv.fields); the modules of the
+functions import this one.
 """
 from __future__ import annotations
 
 import functools
 import json
-import math
 from dataclasses import dataclass, field
+from typing import Callable
 
 import numpy as np
 
-from sphconv._jit import jit
-from sphconv.limits import MAX_DEGREE
-from sphconv.results.machine import numba_svml
+from sphconv.fields import user as user_fields
+from sphconv.plugin import discover as plugins
 from sphconv.util import did_you_mean, lookup
 
-__all__ = ["Field", "FieldSpec", "FIELDS", "make_field", "check_field_param", "check_label",
-           "MAX_LABEL"]
+__all__ = ["Field", "FieldSpec", "FIELDS", "register", "make_field", "check_field_param",
+           "check_label", "MAX_LABEL"]
 
 #: Longest ``label`` a function table may give (it names the case in legends).
 MAX_LABEL = 40
-
-#: True when Numba vectorises loops of math functions with Intel SVML (its ``_ha``
-#: variants with fastmath off), which are not libm; ``_libm`` then runs its loop in
-#: the interpreter, which calls libm once per element.
-_SVML = numba_svml()
-
-_SIN, _COS, _EXP, _TANH = 0, 1, 2, 3
-
-
-def _ipow(r, p: int):
-    """``r**p`` for a whole number ``p >= 0``: ``1``, ``r``, or ``(((r * r) * r) ...) * r``
-    (p - 1 products from the left, each correctly rounded), never ``np.power``."""
-    if p == 0:
-        return np.ones_like(r)
-    out = r
-    for _ in range(p - 1):
-        out = out * r
-    return out
-
-
-@jit
-def _libm_one(kind, v):
-    """sin, cos, exp or tanh (``kind`` 0, 1, 2, 3) of one float64: one C-library call."""
-    if kind == 0:
-        return math.sin(v)
-    if kind == 1:
-        return math.cos(v)
-    if kind == 2:
-        return math.exp(v)
-    if kind == 3:
-        return math.tanh(v)
-    raise ValueError("unknown function index (0 sin, 1 cos, 2 exp, 3 tanh)")
-
-
-@jit
-def _libm_loop(kind, a, out):
-    """``out[i] = g(a[i])`` for the function ``kind`` of ``_libm_one``, element by element."""
-    for i in range(a.size):
-        out[i] = _libm_one(kind, a[i])
-
-
-def _libm(kind: int, a):
-    """Apply sin, cos, exp or tanh (``_SIN`` ... ``_TANH``) element by element through
-    the C library; returns a new float64 array of the shape of ``a``."""
-    a = np.asarray(a, dtype=np.float64)
-    flat = np.ascontiguousarray(a).reshape(-1)
-    out = np.empty_like(flat)
-    loop = getattr(_libm_loop, "py_func", _libm_loop) if _SVML else _libm_loop
-    loop(kind, flat, out)
-    return out.reshape(a.shape)
-
-
-def _power(x, p, c, scale, offset):
-    r = x - c
-    f = scale * _ipow(r, p) + offset
-    d = (scale * p) * _ipow(r, p - 1) if p > 0 else np.zeros_like(r)
-    return f, d
-
-
-def _poly(x, coeffs, c):
-    r = x - c
-    f = np.zeros_like(r)
-    d = np.zeros_like(r)
-    for k in range(len(coeffs) - 1, -1, -1):  # Horner for f and f'
-        d = d * r + f
-        f = f * r + coeffs[k]
-    return f, d
-
-
-def _sin(x, k, phase, scale, offset):
-    a = k * x + phase
-    return scale * _libm(_SIN, a) + offset, (scale * k) * _libm(_COS, a)
-
-
-def _exp(x, k, c, scale, offset):
-    e = _libm(_EXP, k * (x - c))
-    return scale * e + offset, (scale * k) * e
-
-
-def _tanh(x, c, width, scale, offset):
-    u = (x - c) / width
-    t = _libm(_TANH, u)
-    # d tanh/du = sech^2 u = 4 e / (1 + e)^2 with e = exp(-2 |u|): no overflow, and
-    # accurate to a few ulp in the tails, where 1 - t^2 loses every digit as t -> +-1.
-    e = _libm(_EXP, -2.0 * np.abs(u))
-    return scale * t + offset, scale * (4.0 * e / ((1.0 + e) * (1.0 + e))) / width
 
 
 @dataclass(frozen=True)
 class Field:
     """A registry entry: ``evaluate(x, **params) -> (f, dfdx)``, the parameters it
     takes with their defaults, and ``dims``: (1,) for a function of one variable
-    (``x`` any shape, element by element), (1, 2, 3) for one of sphconv.fields.functions
+    (``x`` any shape, element by element), (1, 2, 3) for one of sphconv.fields.anydim
     (``x`` of shape (N, d), gradient (N, d)).
+
+    ``check(name, key, value, where)`` returns one parameter normalised, or raises
+    ValueError starting with ``where``; ``dims_of(name, params)`` (None: always
+    ``dims``) returns ``(dims, why)``, the dimensions accepted with these checked
+    parameters and why (e.g. "its terms have 2 exponents"), or raises ValueError when
+    their lengths disagree.
 
     ``evaluate`` is the function given, wrapped so that its parameters are checked as
     :func:`make_field` checks them (a missing one takes its default; an unknown or bad
@@ -188,6 +71,8 @@ class Field:
     params: dict
     formula: str
     dims: tuple = (1,)
+    check: Callable[[str, str, object, str], object] | None = None
+    dims_of: Callable[[str, dict], tuple[tuple, str]] | None = None
 
     def __post_init__(self):
         raw = self.evaluate
@@ -209,7 +94,7 @@ class FieldSpec:
     ``x``: an array of real numbers, finite (ValueError naming ``x`` otherwise: a complex
     ``x`` is refused, not cast), of any shape for a function of ``dims`` (1,), of shape
     (N, d) with d in ``dims`` -- or (N,) when 1 is in ``dims``, the gradient then of
-    shape (N,) -- for a function of sphconv.fields.functions (ValueError naming the shapes
+    shape (N,) -- for a function of sphconv.fields.anydim (ValueError naming the shapes
     allowed otherwise).
     """
 
@@ -239,9 +124,9 @@ class FieldSpec:
         if _is_spec(self.name):
             return user_fields.declared_dims(self.name), ""
         spec = FIELDS[self.name]
-        if spec.dims == (1,):
-            return (1,), ""
-        return fields_nd.dims_of(self.name, {**spec.params, **self.params})
+        if spec.dims_of is None:
+            return spec.dims, ""
+        return spec.dims_of(self.name, {**spec.params, **self.params})
 
     def dims_text(self) -> str:
         """The dimensions accepted and why, e.g. "2 (its terms have 2 exponents per term)"."""
@@ -336,26 +221,18 @@ def _fmt(v):
     return repr(v) if isinstance(v, float) else str(v)
 
 
-FIELDS: dict[str, Field] = {
-    f.name: f
-    for f in (
-        Field("power", _power, {"p": 2, "c": 1.0, "scale": 1.0, "offset": 0.0},
-              "scale * (x - c)^p + offset"),
-        Field("poly", _poly, {"coeffs": [0.0, 1.0], "c": 0.0}, "sum_k coeffs[k] (x - c)^k"),
-        Field("sin", _sin, {"k": 1.0, "phase": 0.0, "scale": 1.0, "offset": 0.0},
-              "scale * sin(k x + phase) + offset"),
-        Field("exp", _exp, {"k": 1.0, "c": 0.0, "scale": 1.0, "offset": 0.0},
-              "scale * exp(k (x - c)) + offset"),
-        Field("tanh", _tanh, {"c": 1.0, "width": 0.1, "scale": 1.0, "offset": 0.0},
-              "scale * tanh((x - c) / width) + offset"),
-    )
-}
-# The functions of x in d = 1, 2, 3 (sphconv.fields.functions uses _ipow and _libm above).
-from sphconv.fields import functions as fields_nd  # noqa: E402
-from sphconv.plugin import discover as plugins  # noqa: E402
-from sphconv.fields import user as user_fields
+#: name -> Field, every test function (filled by sphconv.fields, see the module docstring).
+FIELDS: dict[str, Field] = {}
 
-FIELDS.update((e[0], Field(*e, dims=(1, 2, 3))) for e in fields_nd.ENTRIES)
+
+def register(entry: Field) -> None:
+    """Add ``entry`` to :data:`FIELDS`; ValueError if its name is taken or it has no
+    parameter check."""
+    if entry.name in FIELDS:
+        raise ValueError(f"a test function named {entry.name!r} is already registered")
+    if entry.check is None:
+        raise ValueError(f"test function {entry.name!r} needs a parameter check")
+    FIELDS[entry.name] = entry
 
 
 def make_field(name: str, *, label: str | None = None, **params) -> FieldSpec:
@@ -398,8 +275,8 @@ def _checked_params(name: str, params: dict) -> dict:
     out = dict(FIELDS[name].params)
     for key, value in params.items():
         out[key] = check_field_param(name, key, value)
-    if FIELDS[name].dims != (1,):
-        fields_nd.dims_of(name, out)
+    if FIELDS[name].dims_of is not None:
+        FIELDS[name].dims_of(name, out)
     return out
 
 
@@ -410,7 +287,8 @@ def _unknown_param(name, key) -> str:
 
 
 def check_field_param(name: str, key: str, value):
-    """One parameter of the function ``name``, checked and normalised.
+    """One parameter of the function ``name``, checked and normalised by its entry's
+    ``check``.
 
     Parameters
     ----------
@@ -419,12 +297,12 @@ def check_field_param(name: str, key: str, value):
     key : str
         The parameter.
     value
-        What was given: a real number (not a bool, not complex), finite; ``p`` of
-        ``power`` a whole number in [0, :data:`sphconv.limits.MAX_DEGREE`]; ``width``
-        of ``tanh`` positive; ``coeffs`` of ``poly`` a non-empty list (or tuple or 1D
-        array) of at most ``MAX_DEGREE + 1`` finite real numbers.  The parameters of the
-        nD functions as the docstring of sphconv.fields.functions says (``terms``, vectors:
-        one number or a list of 1 to 3, ``n`` not all zero, ``width`` positive).
+        What was given: for the functions of one variable see
+        :func:`sphconv.fields.interval.check_param` (finite real numbers, ``p`` a whole
+        number in [0, MAX_DEGREE], ``coeffs`` a list, ``width`` positive); for the
+        functions of x in d dimensions :func:`sphconv.fields.anydim.check_param`
+        (``terms``, vectors: one number or a list of 1 to 3, ``n`` not all zero,
+        ``width`` positive).
 
     Returns
     -------
@@ -438,30 +316,4 @@ def check_field_param(name: str, key: str, value):
     spec = lookup(FIELDS, name, "function")
     if key not in spec.params:
         raise ValueError(_unknown_param(name, key))
-    where = f"parameter {key!r} of {name!r}"
-    if spec.dims != (1,):
-        return fields_nd.check_param(name, key, value, where)
-    if isinstance(spec.params[key], list):
-        items = list(value) if isinstance(value, (list, tuple, np.ndarray)) else None
-        if (not items or np.ndim(value) != 1 or len(items) > MAX_DEGREE + 1
-                or not all(_is_number(v) for v in items)):
-            raise ValueError(f"{where} must be a non-empty list of at most {MAX_DEGREE + 1} "
-                             f"finite real numbers; got {value!r:.80}")
-        return [float(v) for v in items]
-    if key == "p":
-        if (isinstance(value, bool) or not isinstance(value, (int, np.integer))
-                or not 0 <= value <= MAX_DEGREE):
-            raise ValueError(f"{where} must be a whole number in [0, {MAX_DEGREE}]; "
-                             f"got {value!r:.80}")
-        return int(value)
-    if not _is_number(value):
-        raise ValueError(f"{where} must be a finite real number; got {value!r:.80}")
-    value = float(value)
-    if key == "width" and not value > 0:
-        raise ValueError(f"{where} must be positive; got {value!r}")
-    return value
-
-
-def _is_number(v) -> bool:
-    return (isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
-            and math.isfinite(v))
+    return spec.check(name, key, value, f"parameter {key!r} of {name!r}")

@@ -58,6 +58,8 @@ import json
 
 import numpy as np
 
+from sphconv.plugin.discover import load_object
+
 __all__ = ["N_CHECK", "STEP", "RTOL", "check_function", "check_params", "declared_dims",
            "evaluate", "label_of", "load"]
 
@@ -79,8 +81,6 @@ def load(spec):
     """The callable behind ``spec`` (``sphconv.plugin.discover.load_object``; a callable is
     returned as it is); ValueError naming the spec when it does not load or is not
     callable."""
-    from sphconv.plugin.discover import load_object
-
     if callable(spec):
         return spec
     fn = load_object(spec, "test function")

@@ -33,7 +33,7 @@ Modules
   stress layouts (ball, stretched, pinched).
 * :mod:`~sphconv.particles.volumes`: the volume rules (uniform, voronoi, shepard).
 * :mod:`~sphconv.particles.files`: particle files (CSV, Parquet, NPZ);
-  :mod:`~sphconv.particles.file_scenes`: a study scene on such files.
+  :mod:`~sphconv.config.particle_files`: a study scene on such files.
 
 Imports run one way: spacing and volumes <- registry <- interval <- stress <- box <-
 this package (which registers); files <- file_scenes.

@@ -3,7 +3,7 @@
 Contract
 --------
 :func:`load_particles` reads one file and validates it; a scene's ``layout = { file =
-"..." }`` or ``{ files = [...] }`` runs on such files (:mod:`sphconv.particles.file_scenes`
+"..." }`` or ``{ files = [...] }`` runs on such files (:mod:`sphconv.config.particle_files`
 reads that part of the study file; :func:`case_particles` builds a case's particles).
 
 Formats, by the file's suffix:

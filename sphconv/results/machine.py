@@ -32,6 +32,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from sphconv._jit import numba_svml  # with Numba's other settings; re-exported
+
 __all__ = ["machine_info", "git_info", "source_checkout", "sphconv_version", "available_cores",
            "available_memory", "cpu_model", "cpu_flags", "numpy_simd", "libc",
            "threading_layer", "numba_svml", "SIMD_FLAG_PREFIXES"]
@@ -234,10 +236,3 @@ def machine_info() -> dict:
         "libc": libc(),
         "numba_svml": numba_svml(),
     }
-
-
-def numba_svml() -> bool:
-    """Whether Numba vectorises math functions with Intel SVML (not the C library)."""
-    from numba.core import config as numba_config
-
-    return bool(getattr(numba_config, "USING_SVML", False))

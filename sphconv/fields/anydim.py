@@ -3,7 +3,8 @@
 Contract
 --------
 Each function here is registered in :data:`sphconv.fields.registry.FIELDS` (the one registry:
-config validation, ``sphconv list`` and the tests read it) with ``dims = (1, 2, 3)``.
+config validation, ``sphconv list`` and the tests read it) with ``dims = (1, 2, 3)``,
+from :data:`FIELDS`.
 Its ``evaluate(x, **params)`` takes ``x`` of shape (N, d), float64, and returns
 ``(f, grad)`` of shapes (N,) and (N, d).  Which d a function accepts with given
 parameters is fixed by their lengths (``FieldSpec.dims``): ``terms`` of ``mono`` with
@@ -34,9 +35,9 @@ A "vector" parameter is one number (the same on every axis) or a list of d numbe
 
 The same values on every machine
 --------------------------------
-As in :mod:`sphconv.fields.registry` (read its docstring): IEEE ``+ - * /`` one NumPy ufunc at a
-time, whole powers by repeated multiplication (``_ipow``), and sin, cos, exp, tanh only
-through the C library (``_libm``).  Sums over axes and terms run from the first to the
+As in :mod:`sphconv.fields.ops` (read its docstring): IEEE ``+ - * /`` one NumPy ufunc at a
+time, whole powers by repeated multiplication (``ipow``), and sin, cos, exp, tanh only
+through the C library (``libm``).  Sums over axes and terms run from the first to the
 last, starting from the first summand; products likewise.  In detail:
 
 * ``mono``: for each term in order, t = coef * r_1^p_1 * ... (factors with p = 0 left
@@ -51,12 +52,12 @@ last, starting from the first summand; products likewise.  In detail:
 * ``front``: |n| = m sqrt(sum (n_k / m)^2) with m = max |n_k| (no overflow; Python's
   sqrt is IEEE, correctly rounded), nhat_k = n_k / |n|; u = (sum nhat_k r_k) / width;
   f = scale tanh u + offset; grad_k = (scale (4 e / ((1 + e)(1 + e))) / width) nhat_k
-  with e = exp(-2 |u|), as ``tanh`` of sphconv.fields.registry.
+  with e = exp(-2 |u|), as ``tanh`` of sphconv.fields.interval.
 * ``bump``: q = sum r_k r_k, E = exp(-(q / (width width))); f = scale E + offset;
   grad_k = ((-2 scale) / (width width) r_k) E.
 
 So ``mono`` gives the same bits on every IEEE-754 machine (the paper's 2D and 3D tests
-use it); the others as ``sin``, ``exp`` and ``tanh`` of sphconv.fields.registry: the same C
+use it); the others as ``sin``, ``exp`` and ``tanh`` of sphconv.fields.interval: the same C
 library on CPUs with the same FMA support.  tests/test_fields_nd.py pins values.
 """
 from __future__ import annotations
@@ -65,9 +66,11 @@ import math
 
 import numpy as np
 
+from sphconv.fields.ops import COS, EXP, SIN, TANH, ipow, libm
+from sphconv.fields.registry import Field
 from sphconv.limits import MAX_DEGREE
 
-__all__ = ["ENTRIES", "MAX_TERMS", "MAX_DIM"]
+__all__ = ["FIELDS", "MAX_TERMS", "MAX_DIM", "check_param", "dims_of", "unit_normal"]
 
 #: Largest dimension of a function here.
 MAX_DIM = 3
@@ -107,7 +110,6 @@ def _prod(factors, first):
 
 
 def _mono(x, terms, center):
-    ipow = _f._ipow
     d = x.shape[1]
     c = _axis(center, d)
     r = [x[:, a] - c[a] for a in range(d)]
@@ -126,7 +128,6 @@ def _mono(x, terms, center):
 
 
 def _waves(x, k, scale, phase, offset):
-    libm = _f._libm
     f, g = _zeros(x)
     for j, kv in enumerate(k):
         a = kv[0] * x[:, 0]
@@ -134,28 +135,27 @@ def _waves(x, k, scale, phase, offset):
             a = a + kv[b] * x[:, b]
         a = a + _one(phase, j)
         s_j = _one(scale, j)
-        f = f + s_j * libm(_f._SIN, a)
-        co = libm(_f._COS, a)
+        f = f + s_j * libm(SIN, a)
+        co = libm(COS, a)
         for b in range(len(kv)):
             g[:, b] = g[:, b] + (s_j * kv[b]) * co
     return f + offset, g
 
 
 def _sinexp(x, k, phase, rate, c, scale, offset):
-    libm = _f._libm
     d = x.shape[1]
     k, phase, rate, c = (_axis(v, d) for v in (k, phase, rate, c))
     args = [k[a] * x[:, a] + phase[a] for a in range(d)]
-    s = [libm(_f._SIN, v) for v in args]
+    s = [libm(SIN, v) for v in args]
     u = rate[0] * (x[:, 0] - c[0])
     for a in range(1, d):
         u = u + rate[a] * (x[:, a] - c[a])
-    e = libm(_f._EXP, u)
+    e = libm(EXP, u)
     p = _prod(s[1:], s[0])
     f = (scale * p) * e + offset
     g = np.empty(x.shape)
     for a in range(d):
-        q = _prod([s[b] for b in range(d) if b != a], k[a] * libm(_f._COS, args[a]))
+        q = _prod([s[b] for b in range(d) if b != a], k[a] * libm(COS, args[a]))
         g[:, a] = (scale * (q + rate[a] * p)) * e
     return f, g
 
@@ -171,15 +171,14 @@ def unit_normal(n) -> list:
 
 
 def _front(x, n, c, width, scale, offset):
-    libm = _f._libm
     d = x.shape[1]
     nh, c = unit_normal(n), _axis(c, d)
     u = nh[0] * (x[:, 0] - c[0])
     for a in range(1, d):
         u = u + nh[a] * (x[:, a] - c[a])
     u = u / width
-    t = libm(_f._TANH, u)
-    e = libm(_f._EXP, -2.0 * np.abs(u))
+    t = libm(TANH, u)
+    e = libm(EXP, -2.0 * np.abs(u))
     slope = scale * (4.0 * e / ((1.0 + e) * (1.0 + e))) / width
     return scale * t + offset, np.stack([slope * nh[a] for a in range(d)], axis=1)
 
@@ -192,7 +191,7 @@ def _bump(x, c, width, scale, offset):
     for a in range(1, d):
         q = q + r[a] * r[a]
     w2 = width * width
-    e = _f._libm(_f._EXP, -(q / w2))
+    e = libm(EXP, -(q / w2))
     coef = (-2.0 * scale) / w2
     return scale * e + offset, np.stack([(coef * r[a]) * e for a in range(d)], axis=1)
 
@@ -302,7 +301,7 @@ _AXIS_KEYS = {"mono": ("center",), "waves": (), "sinexp": ("k", "phase", "rate",
 
 
 def check_param(name: str, key: str, value, where: str):
-    """One parameter of the nD function ``name`` (a known key), checked and normalised:
+    """One parameter of the function ``name`` of this module (a known key), checked and normalised:
     numbers as float, vectors as lists of float, terms as [float, int, ...] lists.
     ValueError starting with ``where`` (e.g. "parameter 'n' of 'front'")."""
     fn = (_WAVE_CHECKS.get(key) if name == "waves" else None) or _CHECKS[key]
@@ -338,21 +337,23 @@ def dims_of(name: str, params: dict) -> tuple[tuple, str]:
     return (d,), f"its {text}"
 
 
-#: (name, evaluate, defaults, formula) of each function, registered by sphconv.fields.registry.
-ENTRIES = (
-    ("mono", _mono, {"terms": _PAPER_2D_TEST1, "center": 1.0},
-     "sum_j coef_j prod_k (x_k - center_k)^p_jk"),
-    ("waves", _waves, {"k": [[1.0, 1.0]], "scale": 1.0, "phase": 0.0, "offset": 0.0},
-     "offset + sum_j scale_j sin(k_j . x + phase_j)"),
-    ("sinexp", _sinexp, {"k": 1.0, "phase": 0.0, "rate": 0.0, "c": 0.0, "scale": 1.0,
-                         "offset": 0.0},
-     "scale prod_k sin(k_k x_k + phase_k) exp(rate . (x - c)) + offset"),
-    ("front", _front, {"n": [1.0, 1.0], "c": 1.0, "width": 0.1, "scale": 1.0, "offset": 0.0},
-     "scale * tanh((n/|n|) . (x - c) / width) + offset"),
-    ("bump", _bump, {"c": 1.0, "width": 0.5, "scale": 1.0, "offset": 0.0},
-     "scale * exp(-|x - c|^2 / width^2) + offset"),
-)
+def _field(name, evaluate, params, formula) -> Field:
+    return Field(name, evaluate, params, formula, dims=(1, 2, 3), check=check_param,
+                 dims_of=dims_of)
 
-# Imported last: sphconv.fields.registry registers ENTRIES when it is imported, and this module
-# uses its _ipow and _libm at call time; either module may be imported first.
-from sphconv.fields import registry as _f  # noqa: E402
+
+#: The functions of x in d = 1, 2, 3, in registry order.
+FIELDS = (
+    _field("mono", _mono, {"terms": _PAPER_2D_TEST1, "center": 1.0},
+           "sum_j coef_j prod_k (x_k - center_k)^p_jk"),
+    _field("waves", _waves, {"k": [[1.0, 1.0]], "scale": 1.0, "phase": 0.0, "offset": 0.0},
+           "offset + sum_j scale_j sin(k_j . x + phase_j)"),
+    _field("sinexp", _sinexp, {"k": 1.0, "phase": 0.0, "rate": 0.0, "c": 0.0, "scale": 1.0,
+                               "offset": 0.0},
+           "scale prod_k sin(k_k x_k + phase_k) exp(rate . (x - c)) + offset"),
+    _field("front", _front, {"n": [1.0, 1.0], "c": 1.0, "width": 0.1, "scale": 1.0,
+                             "offset": 0.0},
+           "scale * tanh((n/|n|) . (x - c) / width) + offset"),
+    _field("bump", _bump, {"c": 1.0, "width": 0.5, "scale": 1.0, "offset": 0.0},
+           "scale * exp(-|x - c|^2 / width^2) + offset"),
+)

@@ -2,7 +2,7 @@
 
 Contract
 --------
-The study reader (config.py) calls :func:`file_layout` for a scene whose ``layout`` is a
+The study reader (:mod:`sphconv.config.load`) calls :func:`file_layout` for a scene whose ``layout`` is a
 table, and gets what it needs for the Scene: the domain, the layout entry
 (``sphconv.particles.files.file_entry``), the one ``layout_params`` text, the dx levels
 and the volume rule; or a :class:`sphconv.errors.ConfigError` naming the key.
