@@ -72,7 +72,7 @@ def suite_paper_threads(cfg, log) -> list[dict]:
     """Every case of configs/paper.toml as a study times it against one thread."""
     import sphconv
     from sphconv.methods import METHODS
-    from sphconv.particles.line import make_particles
+    from sphconv.particles import make_particles
 
     rows = []
     for case in _paper_cases(cfg):

@@ -15,7 +15,7 @@ import pandas as pd
 
 from sphconv.analysis.series import key_text
 from sphconv.analysis.slopes import fit_points, series_keys
-from sphconv.particles.line import describe_layout_params
+from sphconv.particles import describe_layout_params
 from sphconv.statuses import BROKEN_STATUSES
 from sphconv.util import fmt_time, fmt_value
 

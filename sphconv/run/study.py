@@ -31,8 +31,7 @@ from sphconv.kernels.shapes import get_kernel
 from sphconv.methods import METHODS, get_method
 from sphconv.run.norms import error_norms, roundoff_floor
 from sphconv.particles.files import FILE_LAYOUT, case_count, case_particles, file_entry
-from sphconv.particles.line import make_particles, n_intervals
-from sphconv.particles.box import layout_for, n_intervals_nd, shepard_volumes
+from sphconv.particles import get_layout, make_particles, n_intervals, shepard_volumes
 from sphconv.plugin.pairs import pair_list_bytes
 from sphconv.plugin.discover import plugin_fingerprint
 from sphconv.api.policy import apply_policy
@@ -63,8 +62,8 @@ COMPUTING_SOURCES = {
     "run/study.py": "the evaluation of a case into its row",
     "run/norms.py": "the error norms and the round-off floor",
     "results/schema.py": "the columns of a row and how a row is built",
-    "results/machine.py": "numba_svml(), which picks the fields' compiled or Python loops",
-    "_jit.py": "the Numba options every kernel is compiled with (fastmath off)",
+    "_jit.py": "the Numba options every kernel is compiled with (fastmath off), and "
+               "numba_svml(), which picks the fields' compiled or Python loops",
     "statuses.py": "the flag bits, statuses and round-off factor a row records",
     "threads.py": "the thread count a case is timed at (limit_threads)",
     "timing.py": "the timing loop that gives a row's time columns",
@@ -157,7 +156,7 @@ class _CaseMethods:
         """The layout's registry entry in this case's dimension (particle files: theirs)."""
         if self.layout == FILE_LAYOUT:
             return file_entry(self.dim)
-        return layout_for(self.layout, self.dim)
+        return get_layout(self.layout, self.dim)
 
     @property
     def windows_key(self) -> tuple:
@@ -173,7 +172,7 @@ class _CaseMethods:
         if self.layout == FILE_LAYOUT:  # recorded in layout_params when the study loaded
             return case_count(self)
         lo, hi = self.lo_hi
-        n = n_intervals(lo, hi, self.dx) if self.dim == 1 else n_intervals_nd(lo, hi, self.dx)
+        n = n_intervals(lo, hi, self.dx, self.dim)
         return self.layout_entry.count(n, self.layout_kwargs)
 
     def memory(self) -> int:
@@ -214,7 +213,7 @@ Case = make_dataclass(
 def _scene_cases(scene):
     """The cases of one scene (a ``sphconv.config.load.Scene``), in table order."""
     entry = (file_entry(scene.dim) if scene.layout == FILE_LAYOUT
-             else layout_for(scene.layout, scene.dim))
+             else get_layout(scene.layout, scene.dim))
     vol = scene.volumes or ("uniform" if entry.uniform_volumes else "voronoi")
     box = json.dumps([list(ab) for ab in scene.box]) if scene.dim > 1 else ""
     for fspec in scene.functions:
