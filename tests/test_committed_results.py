@@ -1,12 +1,16 @@
 """A fresh run reproduces the committed results/paper, results/stress, the 2D/3D
 results/paper2d, paper3d and stress_nd, and the plugin example's results/cspm bit for bit, and
-the committed tables stay readable by `plot`, `check` and `matrix`, and a schema-1 table
-(tests/data/results_v1) is upgraded by the reader.
+the committed tables (written at schema 4) stay readable by `plot`, `check` and
+`matrix`, and a schema-1 table (tests/data/results_v1) is upgraded by the reader.
 
 The fresh runs are the reduced ones of tests/study_runs.py (the coarsest dx levels,
 minimum repeats), so every fresh row is a row of the committed full run.  Both tables go
-through the one reader, ``sphconv.results.store.read_cases``, which upgrades older tables; rows are matched on the identity columns of a case (``schema.IDENTITY_COLUMNS``;
-``case_id`` also hashes the code version, so it differs by design).  Every derived,
+through the one reader, ``sphconv.results.store.read_cases``, which upgrades older tables
+(the committed schema-4 ones to the fresh run's schema 5: ``box`` filled in 1D, ``a`` and
+``b`` dropped), so they are compared in one schema; rows are matched on the identity
+columns of a case (``schema.IDENTITY_COLUMNS``; ``case_id`` also hashes the code
+version, so it differs by design: tests/test_schema_v5.py shows that it is the committed
+one with the committed code version).  Every derived,
 error, diagnostic and status column must be equal to the last bit (NaN equal to NaN);
 timing and provenance columns differ between runs by nature and are not compared.
 
@@ -141,13 +145,21 @@ def test_a_schema_1_table_is_upgraded_by_the_reader():
                                                           equal_nan=True), c
 
 
-def test_the_committed_tables_are_the_current_schema(committed_copy):
-    from sphconv.results.schema import SCHEMA_VERSION
+def test_the_committed_tables_are_schema_4_and_read_as_the_current_schema(committed_copy):
+    """The committed tables were written at schema 4 (``a``, ``b``, a ``box`` empty in
+    1D); the reader, which every comparison above goes through, gives them in the
+    current schema: every column of COLUMNS in order, ``box`` filled on every row."""
+    from sphconv.results.schema import COLUMNS, READABLE_VERSIONS, SCHEMA_VERSION
     from sphconv.results.store import read_manifest
 
+    assert SCHEMA_VERSION == 5 and 4 in READABLE_VERSIONS
     for name in STUDIES:
-        assert read_manifest(committed_copy / name).get("schema_version") == SCHEMA_VERSION
-        assert "layout_params" in pd.read_parquet(committed_copy / name / "cases.parquet")
+        assert read_manifest(committed_copy / name).get("schema_version") == 4
+        raw = pd.read_parquet(committed_copy / name / "cases.parquet")
+        assert {"layout_params", "a", "b"} <= set(raw.columns)
+        df = read_cases(committed_copy / name)
+        assert list(df.columns) == [c.name for c in COLUMNS]
+        assert df["box"].str.startswith("[[").all(), name
 
 
 @pytest.mark.parametrize("name", ["paper", "paper2d", "paper3d", "cspm"])

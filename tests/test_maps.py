@@ -29,7 +29,7 @@ def _case(scene, cid, method, eta, dx, n, dim, box, function="poly(q)", seed=0, 
         "scene": scene, "case_id": cid, "function": function, "function_name": "poly",
         "function_params": "{}", "method": method, "kernel": "cubic_spline", "kappa": 2.0,
         "eta": eta, "layout": "nodes", "layout_params": "{}", "seed": seed, "dim": dim,
-        "a": box[0][0], "b": box[0][1], "box": json.dumps(box) if dim > 1 else "",
+        "box": json.dumps(box),
         "dx": dx, "volumes": "uniform", "cond_limit": 1e12, "singular": "nan",
         "n_particles": n, "h": eta * dx, "rmse": rmse, "rmse_finite": rmse,
         "rmse_interior": err.get("rmse_interior", 0.1 * dx ** 2),
@@ -112,7 +112,7 @@ def _write_run(root):
         rows = table[table["scene"] == s["name"]]
         figs = [validate_figure(f, "f") for f in s["figures"]]
         for _, r in rows[map_cases(figs, rows)].iterrows():
-            box = json.loads(r["box"]) if r["dim"] > 1 else [[r["a"], r["b"]]]
+            box = json.loads(r["box"])
             parts = _particles(_lattice(box, r["dx"]))
             if r["dim"] == 1:
                 parts = parts.rename(columns={"gradient_x": "gradient", "exact_x": "exact"})

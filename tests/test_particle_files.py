@@ -164,7 +164,7 @@ def test_series_of_two_files_with_computed_dx(tmp_path):
     cfg.write_text(_study('{ files = ["data/coarse.npz", "data/fine.csv"] }'))
     scene = load_study(cfg).scenes[0]
     assert scene.dx == (2.0 / 26, 2.0 / 51)  # (domain length / N)^(1/1): the mean spacing
-    assert scene.domain == (0.0, 2.0) and scene.volumes == "voronoi"  # the bounding box
+    assert scene.box == ((0.0, 2.0),) and scene.volumes == "voronoi"  # the bounding box
     params = json.loads(scene.layout_params[0])
     assert [f["path"] for f in params["files"]] == ["data/coarse.npz", "data/fine.csv"]
     assert [f["n"] for f in params["files"]] == [26, 51]

@@ -11,7 +11,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from sphconv.results.schema import SCHEMA_VERSION
+from sphconv.results.schema import SCHEMA_VERSION, axis0
 from click.testing import CliRunner
 from study_runs import slow_smoke_config
 
@@ -64,7 +64,7 @@ def test_manifest_is_complete(smoke):
 def test_rmse_matches_the_python_api(smoke):
     df = pd.read_parquet(smoke / "cases.parquet")
     for _, row in df.sample(6, random_state=1).iterrows():
-        x, vol = sphconv.make_particles(row.layout, row.a, row.b, row.dx)
+        x, vol = sphconv.make_particles(row.layout, *axis0(row.box), row.dx)
         p = json.loads(row.function_params)["p"]
         res = sphconv.gradient(row.method, x, vol, (x - 1) ** p, row.eta * row.dx, kernel=row.kernel)
         rmse = np.sqrt(np.mean((res.grad - p * (x - 1) ** (p - 1)) ** 2))

@@ -15,7 +15,7 @@ from sphconv.cli.main import main
 from sphconv.config.load import parse_study
 from sphconv.errors import ConfigError
 from sphconv.run.norms import _gradient_integral, error_norms, particle_errors, rms
-from sphconv.results.schema import COLUMNS, SCHEMA_VERSION, upgrade
+from sphconv.results.schema import COLUMNS, SCHEMA_VERSION, axis0, upgrade
 from sphconv.config.sizes import bytes_per_particle, memory_estimate
 from sphconv.run.study import expand
 
@@ -39,8 +39,9 @@ def test_dim_and_a_per_axis_domain_reach_the_cases():
     (scene,) = st.scenes
     assert scene.dim == 2 and scene.box == ((0.0, 2.0), (0.0, 1.0))
     (_, case), = expand(st)[0]
-    assert case.dim == 2 and json.loads(case.box) == [[0.0, 2.0], [0.0, 1.0]]
-    assert (case.a, case.b) == (0.0, 2.0)  # axis 0
+    assert case.dim == 2 and case.box == ((0.0, 2.0), (0.0, 1.0))
+    assert json.loads(case.columns()["box"]) == [[0.0, 2.0], [0.0, 1.0]]
+    assert axis0(case.box) == axis0(case.columns()["box"]) == (0.0, 2.0)
     assert case.lo_hi == ((0.0, 0.0), (2.0, 1.0))
     assert case.n_particles == 5 * 3  # nodes: (2/0.5 + 1) x (1/0.5 + 1)
 
@@ -49,7 +50,8 @@ def test_a_1d_scene_keeps_its_case_fields():
     st = _study('name = "s"\nfunctions = [{ name = "power", p = 2 }]\nmethods = ["kgc"]\n'
                 'eta = [2.0]\ndx = [0.1]\n')
     (_, case), = expand(st)[0]
-    assert case.dim == 1 and case.box == "" and case.lo_hi == (0.0, 2.0)
+    assert case.dim == 1 and case.box == ((0.0, 2.0),) and case.lo_hi == (0.0, 2.0)
+    assert case.columns()["box"] == "[[0.0, 2.0]]" and "a" not in case.columns()
     assert case.n_particles == 21
 
 
@@ -259,17 +261,23 @@ def test_a_2d_run_plots_and_checks(run_2d):
     assert (run_2d / "figures" / "box_rmse_dx.png").stat().st_size > 0
 
 
-# ----------------------------------------------------------------- schema 3 -> 4
+# ----------------------------------------------------------------- schema 3 -> 5
 
 
 def test_a_schema_3_table_upgrades_with_its_values_kept(run_2d):
+    """A schema-3 table (1D only: the domain in columns ``a`` and ``b`` after ``seed``)
+    comes out in the current schema: the 2D/3D columns added as not recorded, ``box``
+    made of ``a`` and ``b``, every other value kept."""
     df = pd.read_parquet(run_2d / "cases.parquet")
     new = ["dim", "box", "rmse_face", "rmse_edge_corner", "n_face", "n_edge_corner",
            "max_error_class", "max_error_x", "max_error_y", "max_error_z", "mem_bytes"]
     old = df.drop(columns=new)
+    old.insert(old.columns.get_loc("seed") + 1, "a", 0.0)
+    old.insert(old.columns.get_loc("a") + 1, "b", 2.0)
     up = upgrade(old, 3)
-    assert list(up.columns) == list(df.columns) and SCHEMA_VERSION == 4
+    assert list(up.columns) == list(df.columns) and SCHEMA_VERSION == 5
     assert (up["dim"] == 1).all() and (up["n_face"] == -1).all() and up["rmse_face"].isna().all()
+    assert (up["box"] == "[[0.0, 2.0]]").all()
     kept = [c for c in df.columns if c not in new]
     pd.testing.assert_frame_equal(up[kept], df[kept])
 

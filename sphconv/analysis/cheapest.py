@@ -73,8 +73,6 @@ def cheapest_table(cases: pd.DataFrame | None, targets=(1e-2, 1e-4, 1e-6, 1e-8),
         func = gvals[group.index("function")] if "function" in group else ""
         gok = ok.loc[ok.index.intersection(g.index)]
         varying = [k for k in keys if g[k].nunique(dropna=False) > 1]
-        if "box" in varying:  # the box holds a and b (the ends of axis 0)
-            varying = [k for k in varying if k not in ("a", "b")]
         for target in targets:
             hit = gok[gok["value"] <= target]
             if hit.empty:

@@ -66,7 +66,7 @@ class Scene:
     methods: tuple[str, ...]
     eta: dict            # method -> tuple of eta values
     dx: tuple[float, ...]
-    domain: tuple[float, float]
+    box: tuple           # the domain: ((a_0, b_0), ...), one pair per axis; ((a, b),) in 1D
     layout: str
     layout_params: tuple[str, ...]  # one JSON text per combination of swept values
     seeds: tuple[int, ...]
@@ -79,7 +79,6 @@ class Scene:
     figures: tuple = ()
     expect: tuple = ()
     dim: int = 1
-    box: tuple = ()      # 2D and 3D: ((a_0, b_0), (a_1, b_1), ...); () in 1D
 
 
 @dataclass(frozen=True)
@@ -267,7 +266,7 @@ def _scene(i, raw, defaults, path="<string>"):
         methods=methods,
         eta=eta,
         dx=dx,
-        domain=(lo[0], hi[0]),
+        box=tuple(zip(lo, hi)),
         layout=layout.name,
         layout_params=layout_params,
         singular=singular,
@@ -280,7 +279,6 @@ def _scene(i, raw, defaults, path="<string>"):
         figures=figs,
         expect=exps,
         dim=dim,
-        box=() if dim == 1 else tuple(zip(lo, hi)),
     )
 
 

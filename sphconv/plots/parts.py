@@ -44,8 +44,6 @@ class _Styler:
         keys = [k for k in reader_keys(drop=("scene", "method")) if k in points.columns]
         first = points.drop_duplicates("series_id")
         self.varying = [k for k in keys if first[k].nunique(dropna=False) > 1]
-        if "box" in self.varying:  # the box holds a and b (the ends of axis 0)
-            self.varying = [k for k in self.varying if k not in ("a", "b")]
         self._raw = {r["series_id"]: tuple(r[k] for k in self.varying) for _, r in first.iterrows()}
         variants = sorted({self._variant(r) for _, r in first.iterrows()},
                           key=lambda v: [_sort_key(x) for _, x in v])

@@ -38,18 +38,32 @@ of an older version to this one, step by step:
         error columns ``rmse_face`` and ``rmse_edge_corner`` and diagnostics
         ``n_face``, ``n_edge_corner``, ``max_error_class``, ``max_error_x/y/z`` and
         ``mem_bytes``, not recorded in older tables (NaN, -1, "" and -1).
+4 -> 5  ``box`` is the only domain (issue 22): filled in 1D too (``[[a, b]]`` from
+        the columns ``a`` and ``b``), which are dropped (in 2D and 3D they were
+        axis 0 of ``box``).  Nothing else changes: the values of every other column,
+        and the ``case_id`` of every row, are kept (:func:`v4_domain` says how a case
+        id still hashes the schema-4 form of the domain).
+
+The domain
+----------
+A ``Case`` (and a ``Scene``) holds its domain as ``box``: one ``(a_k, b_k)`` pair
+of floats per axis, ``((a, b),)`` in 1D; the table holds its JSON
+(:func:`box_text`), read back by :func:`box_of`.  Readers that want the extent of
+axis 0 use :func:`axis0`.
 """
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import dataclass
 
-__all__ = ["Column", "COLUMNS", "SCHEMA_VERSION", "CASE_COLUMNS", "IDENTITY_COLUMNS",
-           "RESULT_COLUMNS", "ERROR_COLUMNS", "SERIES_KEYS", "columns_of", "result_row", "failed_row", "upgrade",
-           "infer_version", "column_reference"]
+__all__ = ["Column", "COLUMNS", "SCHEMA_VERSION", "READABLE_VERSIONS", "CASE_COLUMNS",
+           "IDENTITY_COLUMNS", "RESULT_COLUMNS", "ERROR_COLUMNS", "SERIES_KEYS", "columns_of",
+           "result_row", "failed_row", "upgrade", "infer_version", "column_reference",
+           "box_text", "box_of", "axis0", "v4_domain"]
 
 #: Version of the table schema written by this code (see the module docstring).
-SCHEMA_VERSION = 4
+SCHEMA_VERSION = 5
 
 _TYPES = {"str": str, "float": float, "int": int}
 _MISSING = {"str": "", "float": math.nan, "int": 0}
@@ -98,10 +112,8 @@ COLUMNS: tuple[Column, ...] = (
                                     "when it has none"),
            ("seed", "int", "seed of a random layout (0 for the others)"),
            ("dim", "int", "dimension of the particles: 1, 2 or 3"),
-           ("a", "float", "left end of the domain (of axis 0 in 2D and 3D)"),
-           ("b", "float", "right end of the domain (of axis 0 in 2D and 3D)"),
-           ("box", "str", "the box per axis as JSON [[a_0, b_0], ...] in 2D and 3D; empty "
-                          "in 1D"),
+           ("box", "str", "the domain, one interval per axis, as JSON [[a_0, b_0], ...] "
+                          "([[a, b]] in 1D)"),
            ("dx", "float", "particle spacing: (b - a) / N on a lattice (docs/"
                            "conventions.md says it for every layout)"),
            ("volumes", "str", "volume rule: uniform (dx) or voronoi (half-gaps)"),
@@ -189,8 +201,46 @@ ERROR_COLUMNS = columns_of("error")
 #: case column but the resolution (dx), the seed and the function's name and parameters
 #: (its label ``function`` says both); in this order, which orders the points tables.
 SERIES_KEYS = ("scene", "function", "method", "kernel", "kappa", "eta", "layout",
-               "layout_params", "volumes", "dim", "a", "b", "box", "cond_limit", "singular")
+               "layout_params", "volumes", "dim", "box", "cond_limit", "singular")
 _BY_NAME = {c.name: c for c in COLUMNS}
+
+
+# ------------------------------------------------------------------ the domain
+
+
+def box_text(box) -> str:
+    """The ``box`` column of a domain ``((a_0, b_0), ...)``: its JSON ``[[a_0, b_0],
+    ...]`` (floats as ``json`` writes them, so that equal boxes give equal texts)."""
+    return json.dumps([list(ab) for ab in box])
+
+
+def box_of(text) -> tuple:
+    """The domain ``((a_0, b_0), ...)`` (floats) of a ``box`` column's text; ValueError
+    for a text that is not a non-empty list of ``[a, b]`` pairs."""
+    axes = json.loads(text) if isinstance(text, str) else None
+    if not isinstance(axes, list) or not axes or \
+            not all(isinstance(ab, list) and len(ab) == 2 for ab in axes):
+        raise ValueError(f"box: expected JSON [[a_0, b_0], ...]; got {text!r:.80}")
+    return tuple((float(a), float(b)) for a, b in axes)
+
+
+def axis0(box) -> tuple[float, float]:
+    """``(a, b)``: the extent of axis 0 of a domain (a tuple of pairs, or the text of a
+    ``box`` column), the whole domain in 1D."""
+    a, b = (box_of(box) if isinstance(box, str) else box)[0]
+    return float(a), float(b)
+
+
+def v4_domain(box, dim: int) -> dict:
+    """The domain as schema 4 held it: ``{"a": a_0, "b": b_0, "box": text}``, the
+    text :func:`box_text` in 2D and 3D and ``""`` in 1D.
+
+    A case id (``sphconv.run.study.Case.key``) hashes the case's fields in this form,
+    as it did when these were the case columns: so a case has the id it had at schema 4,
+    and the ``case_id`` of a committed schema-4 table is the one a fresh run gives the
+    same case (with the same code version)."""
+    a, b = axis0(box)
+    return {"a": a, "b": b, "box": box_text(box) if dim > 1 else ""}
 
 
 def result_row(**values) -> dict:
@@ -267,20 +317,38 @@ _V3_NEW = {"dim": 1, "box": "", "rmse_face": math.nan, "rmse_edge_corner": math.
            "max_error_y": math.nan, "max_error_z": math.nan, "mem_bytes": -1}
 
 
+def _insert_in_order(df, name, value):
+    """Insert column ``name`` (in place) after the last column of ``df`` that comes
+    before it in :data:`COLUMNS` (first if none does)."""
+    order = [c.name for c in COLUMNS]
+    before = [c for c in order[:order.index(name)] if c in df.columns]
+    df.insert(df.columns.get_loc(before[-1]) + 1 if before else 0, name, value)
+
+
 def _v3_dims(df):
-    """3 -> 4: the columns of 2D and 3D, each where schema 4 puts it, with the value
+    """3 -> 4: the columns of 2D and 3D, each where the schema puts it, with the value
     of :data:`_V3_NEW` (1D, not recorded)."""
     df = df.copy()
-    order = [c.name for c in COLUMNS]
     for name, value in _V3_NEW.items():
-        if name in df.columns:
-            continue
-        before = [c for c in order[:order.index(name)] if c in df.columns]
-        df.insert(df.columns.get_loc(before[-1]) + 1 if before else 0, name, value)
+        if name not in df.columns:
+            _insert_in_order(df, name, value)
     return df
 
 
-_UPGRADES = {1: _v1_layout_params, 2: _v2_timing, 3: _v3_dims}
+def _v4_box(df):
+    """4 -> 5: ``box`` filled in 1D (``[[a, b]]``, as :func:`box_text` writes it), the
+    columns ``a`` and ``b`` dropped; a 2D/3D row keeps its ``box`` text as it is."""
+    if not {"a", "b"} <= set(df.columns):
+        return df.drop(columns=[c for c in ("a", "b") if c in df.columns])
+    boxes = df["box"].astype(object) if "box" in df.columns else [""] * len(df)
+    filled = [text if isinstance(text, str) and text else box_text(((float(a), float(b)),))
+              for text, a, b in zip(boxes, df["a"], df["b"])]
+    df = df.drop(columns=[c for c in ("a", "b", "box") if c in df.columns])
+    _insert_in_order(df, "box", filled)
+    return df
+
+
+_UPGRADES = {1: _v1_layout_params, 2: _v2_timing, 3: _v3_dims, 4: _v4_box}
 #: Schema versions this code reads (older ones are upgraded by :func:`upgrade`).
 READABLE_VERSIONS = tuple(range(1, SCHEMA_VERSION + 1))
 
@@ -294,6 +362,8 @@ def infer_version(columns) -> int:
         return 2
     if "rmse" in columns and "dim" not in columns:
         return 3
+    if "dim" in columns and "a" in columns:
+        return 4
     return SCHEMA_VERSION
 
 

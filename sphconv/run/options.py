@@ -17,7 +17,6 @@ Contract
 from __future__ import annotations
 
 import math
-from dataclasses import asdict
 
 from sphconv.errors import UserError
 from sphconv.util import did_you_mean, fmt_value, unknown_name
@@ -139,7 +138,7 @@ def parse_particles_filter(text: str | None):
 
 
 def _ident(case) -> dict:
-    return {**case.layout_kwargs, **asdict(case)}
+    return {**case.layout_kwargs, **case.columns()}
 
 
 def _holds(have, value: str) -> bool:
@@ -206,7 +205,7 @@ def refuse_shrinking(study, root, max_levels: int) -> None:
     except UserError:
         return
     rows, _ = expand(study)
-    want = {(scene, *(getattr(case, c) for c in CASE_COLUMNS)) for scene, case in rows}
+    want = {(scene, *(case.columns()[c] for c in CASE_COLUMNS)) for scene, case in rows}
     cols = ["scene", *CASE_COLUMNS]
     if not set(cols) <= set(have.columns):
         return

@@ -20,7 +20,7 @@ import contextlib
 import os
 import signal
 import socket
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 
 from sphconv.errors import UserError
 from sphconv.results.machine import available_memory
@@ -146,7 +146,7 @@ def map_particles(study, rows) -> set:
         cases = [c for name, c in rows if name == scene.name]
         if not cases:
             continue
-        table = pd.DataFrame([{**asdict(c), "n_particles": c.n_particles} for c in cases])
+        table = pd.DataFrame([{**c.columns(), "n_particles": c.n_particles} for c in cases])
         mask = map_cases(scene.figures, table)
         out.update(c for c, m in zip(cases, mask.to_numpy()) if m)
     return out
@@ -270,7 +270,7 @@ def _write_tables(run: _Run, executor, times: dict) -> None:
     for scene, case in run.rows:
         key = case.key(run.version)
         if key in run.results:
-            table.append({"scene": scene, "case_id": key, **asdict(case), **run.results[key]})
+            table.append({"scene": scene, "case_id": key, **case.columns(), **run.results[key]})
     s = run.summary
     run.store.write_tables(table, run.study, {
         "started": times["started"], "finished": _now(), "n_cases": s.n_cases,

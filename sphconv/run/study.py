@@ -37,7 +37,7 @@ from sphconv.particles.box import layout_for, n_intervals_nd, shepard_volumes
 from sphconv.plugin.pairs import pair_list_bytes
 from sphconv.plugin.discover import plugin_fingerprint
 from sphconv.api.policy import apply_policy
-from sphconv.results.schema import COLUMNS, failed_row, result_row
+from sphconv.results.schema import COLUMNS, box_text, failed_row, result_row, v4_domain
 from sphconv.config.sizes import memory_estimate
 from sphconv.statuses import FLAG_FEW, FLAG_ILLCOND, FLAG_OVERFLOW, FLAG_SINGULAR, ROUNDOFF_FACTOR
 from sphconv.threads import limit_threads
@@ -79,16 +79,20 @@ class _CaseMethods:
     def particles_key(self) -> tuple:
         """Cases with equal keys have the same positions (Shepard volumes, which depend on
         h, are computed per neighbour windows: ``compute_group``)."""
-        return (self.layout, self.layout_params, self.seed, self.dim, self.a, self.b,
-                self.box, self.dx, self.volumes)
+        return (self.layout, self.layout_params, self.seed, self.dim, self.box, self.dx,
+                self.volumes)
 
     @property
     def lo_hi(self) -> tuple:
         """The domain: ``(a, b)`` in 1D, ``(lo, hi)`` tuples per axis in 2D and 3D."""
         if self.dim == 1:
-            return self.a, self.b
-        axes = json.loads(self.box)
-        return tuple(float(v[0]) for v in axes), tuple(float(v[1]) for v in axes)
+            return self.box[0]
+        return tuple(ab[0] for ab in self.box), tuple(ab[1] for ab in self.box)
+
+    def columns(self) -> dict:
+        """The case columns as the table holds them (``box`` as its JSON text,
+        ``sphconv.results.schema.box_text``), in table order."""
+        return {**asdict(self), "box": box_text(self.box)}
 
     @property
     def layout_entry(self):
@@ -131,8 +135,14 @@ class _CaseMethods:
         """The cache key (and ``case_id``): a hash of every field and the code version,
         and of the code of a user's method or function (``sphconv.plugin.discover.
         source_fingerprint``: a changed plugin recomputes its cases; built-in names add
-        nothing, so their keys are unchanged)."""
-        blob = json.dumps(asdict(self), sort_keys=True) + version
+        nothing, so their keys are unchanged).
+
+        The domain is hashed in its schema-4 form (``a``, ``b`` and a ``box`` text
+        empty in 1D: ``sphconv.results.schema.v4_domain``), the fields a case had then,
+        so a case keeps the id and cache key it had at schema 4 (and a committed
+        schema-4 table's ``case_id`` is a fresh run's)."""
+        fields = {**asdict(self), **v4_domain(self.box, self.dim)}
+        blob = json.dumps(fields, sort_keys=True) + version
         blob += "".join(f"+{plugin_fingerprint(name)}" for name in (self.method,
                                                                     self.function_name)
                         if name not in METHODS and name not in FIELDS)
@@ -141,9 +151,12 @@ class _CaseMethods:
 
 #: One computation: a field, a method, and everything that fixes the particles.  A
 #: frozen dataclass whose fields are the "case" columns of ``sphconv.results.schema`` (declared
-#: there once, with their types and meaning), in table order.
+#: there once, with their types and meaning), in table order; but ``box``, the domain, is
+#: a tuple of ``(a_k, b_k)`` float pairs, one per axis (the table holds its JSON text:
+#: :meth:`_CaseMethods.columns`).
 Case = make_dataclass(
-    "Case", [(c.name, c.type) for c in COLUMNS if c.group == "case"], bases=(_CaseMethods,),
+    "Case", [(c.name, tuple if c.name == "box" else c.type) for c in COLUMNS
+             if c.group == "case"], bases=(_CaseMethods,),
     frozen=True, namespace={"__module__": __name__, "__doc__": "One computation: a field, a "
                             "method, and everything that fixes the particles (fields: the "
                             "'case' columns of sphconv.results.schema)."})
@@ -153,7 +166,6 @@ def _scene_cases(scene: Scene):
     entry = (file_entry(scene.dim) if scene.layout == FILE_LAYOUT
              else layout_for(scene.layout, scene.dim))
     vol = scene.volumes or ("uniform" if entry.uniform_volumes else "voronoi")
-    box = json.dumps([list(ab) for ab in scene.box]) if scene.dim > 1 else ""
     for fspec in scene.functions:
         for method in scene.methods:
             for eta in scene.eta[method]:
@@ -168,8 +180,8 @@ def _scene_cases(scene: Scene):
                                     function_params=fspec.params_json, method=method,
                                     kernel=kname, kappa=float(kappa), eta=float(eta),
                                     layout=scene.layout, layout_params=layout_params,
-                                    seed=int(seed), dim=scene.dim, a=scene.domain[0],
-                                    b=scene.domain[1], box=box, dx=float(dx), volumes=vol,
+                                    seed=int(seed), dim=scene.dim, box=scene.box,
+                                    dx=float(dx), volumes=vol,
                                     cond_limit=float(scene.cond_limit),
                                     singular=scene.singular)
 
