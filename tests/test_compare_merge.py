@@ -220,12 +220,19 @@ def test_matched_by_case_not_by_case_id(runs):
 
 @slow
 def test_older_schema_is_upgraded_and_its_unrecorded_columns_skipped(runs):
-    """A folder of schema 3 (no 2D columns: read_cases fills rmse_face with NaN) against
-    the same results in schema 4: no change, and the report names what it skipped."""
-    from sphconv.results.schema import _V3_NEW
+    """A folder of schema 3 (no 2D columns: read_cases fills rmse_face with NaN; the
+    1D domain in columns a and b) against the same results in the current schema: no
+    change, and the report names what it skipped."""
+    from sphconv.results.schema import _V3_NEW, axis0
 
-    old = _edit(runs["A"], runs["dir"] / "schema3",
-                lambda df: df.drop(columns=list(_V3_NEW)),
+    def schema3(df):
+        ends = [axis0(t) for t in df["box"]]
+        df = df.drop(columns=list(_V3_NEW))
+        df.insert(df.columns.get_loc("seed") + 1, "a", [a for a, _ in ends])
+        df.insert(df.columns.get_loc("a") + 1, "b", [b for _, b in ends])
+        return df
+
+    old = _edit(runs["A"], runs["dir"] / "schema3", schema3,
                 lambda m: m.update(schema_version=3))
     code, doc = _json("compare", old, runs["A"])
     assert code == 0 and doc["summary"]["n_matched"] == 6, doc

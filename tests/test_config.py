@@ -221,7 +221,7 @@ def test_shipped_configs_give_the_committed_cases(name):
 
     rows, _ = expand(load_study(f"configs/{name}.toml"))
     committed = read_cases(f"results/{name}")
-    want = [(scene, *(getattr(case, c) for c in CASE_COLUMNS)) for scene, case in rows]
+    want = [(scene, *(case.columns()[c] for c in CASE_COLUMNS)) for scene, case in rows]
     have = list(committed[["scene", *CASE_COLUMNS]].astype(object)
                 .itertuples(index=False, name=None))
     assert len(have) == len(want)
