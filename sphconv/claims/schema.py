@@ -10,7 +10,7 @@ from __future__ import annotations
 from sphconv.results.schema import ERROR_COLUMNS
 from sphconv.analysis.series import reader_keys
 from sphconv.statuses import CLAIM_STATUSES
-from sphconv.config.validate import boolean, check_keys, choice, fail, is_number, number, pair, string
+from sphconv.values import boolean, check_keys, choice, fail, is_number, number, pair, string
 
 __all__ = ["KINDS", "STATUSES", "SELECT_KEYS", "GROUP_KEYS", "QUANTITIES", "SLOPE_QUANTITIES",
            "validate_expectation"]

@@ -12,7 +12,7 @@ import pandas as pd
 
 from sphconv.results.schema import ERROR_COLUMNS
 from sphconv.util import fmt_value as fmt
-from sphconv.config.validate import is_number
+from sphconv.values import is_number
 from sphconv.claims.schema import GROUP_KEYS
 
 _RTOL = 1e-9  # numbers in a selection match to this relative tolerance (dx = 0.1 * 0.5**k)

@@ -41,7 +41,6 @@ else:  # pragma: no cover
 from sphconv.claims import validate_expectation
 from sphconv.errors import ConfigError
 from sphconv.plots.figures import MAP_KINDS, near
-from sphconv.config import scene_dims as setting_dim
 from sphconv.config import scene as setting
 from sphconv.fields.registry import FieldSpec
 from sphconv.kernels.shapes import KERNELS
@@ -53,7 +52,7 @@ from sphconv.particles.box import LAYOUTS_ND, layout_param_defaults_nd
 from sphconv.plugin.discover import add_study_folder
 from sphconv.config.sizes import check_product, check_support, dx_levels, scene_rows
 from sphconv.timing import Timing
-from sphconv.config.validate import boolean, check_keys, choice, fail, integer, number, string
+from sphconv.values import boolean, check_keys, choice, fail, integer, number, string
 
 __all__ = ["Study", "Scene", "Timing", "load_study", "parse_study", "reduced", "SCENE_KEYS"]
 
@@ -98,7 +97,7 @@ class Study:
 
 
 # ------------------------------------------------------------------- parsing
-# Values are checked by sphconv.config.validate, whose errors name the key path; parse_study
+# Values are checked by sphconv.values, whose errors name the key path; parse_study
 # adds the path of the file to every ConfigError raised while it reads one.
 
 #: The parameters of every layout are scene keys of their own (jitter, base, ratio, gap,
@@ -157,7 +156,7 @@ def _layout_params(k, layout, merged) -> tuple[str, ...]:
 def _default_domain(v, key):
     """[defaults] domain: one interval, or one per axis (its length is the dim)."""
     per_axis = isinstance(v, list) and v and all(isinstance(i, list) for i in v)
-    setting_dim.box(v, key, len(v) if per_axis else 1)
+    setting.domain(v, key, len(v) if per_axis else 1)
 
 
 def _check_defaults(defaults: dict) -> None:
@@ -168,10 +167,10 @@ def _check_defaults(defaults: dict) -> None:
               for p in lay.params}
     checks = {"timing": lambda v, key: _timing(key, v),  # functions: dim checked per scene
               "functions": lambda v, key: setting.functions(v, key, dim=None),
-              "figures": setting.figures, "kernel": setting.kernels, "methods": setting.methods,
-              "dim": setting_dim.dim, "seeds": setting.seeds, "domain": _default_domain,
-              "volumes": lambda v, key: choice(v, key, ("uniform", "voronoi", "shepard"),
-                                               "volume rule"),
+              "figures": setting.figures, "kernel": setting.kernels,
+              "methods": lambda v, key: setting.methods(v, key, dim=None),
+              "dim": setting.dim, "seeds": setting.seeds, "domain": _default_domain,
+              "volumes": lambda v, key: setting.volumes(v, key, dim=None),
               "layout": lambda v, key: None if isinstance(v, dict) else choice(  # files:
                   v, key, {**LAYOUTS_ND, **LAYOUTS}, "layout"),  # checked per scene
               "kappa": setting.positive,
@@ -232,18 +231,16 @@ def _scene(i, raw, defaults, path="<string>"):
     key = f"scenes[{i}]"
     merged, k = _merged(key, raw, defaults)
     name = setting.name(merged["name"], k("name"), "scene")
-    dim = setting_dim.dim(merged["dim"], k("dim"))
-    lo, hi = setting_dim.box(merged["domain"], k("domain"), dim)
-    methods = setting.methods(merged["methods"], k("methods"))
-    setting_dim.methods_in(methods, k("methods"), dim)
+    dim = setting.dim(merged["dim"], k("dim"))
+    lo, hi = setting.domain(merged["domain"], k("domain"), dim)
+    methods = setting.methods(merged["methods"], k("methods"), dim)
     kernels = setting.kernels(merged["kernel"], k("kernel"))
     files = isinstance(merged["layout"], dict)  # particle files: sphconv.particles.file_scenes
-    layout = None if files else setting_dim.layout(merged["layout"], k("layout"), dim)
+    layout = None if files else setting.layout(merged["layout"], k("layout"), dim)
     seeds = setting.seeds(merged["seeds"], k("seeds"))
     kappa = setting.positive(merged.get("kappa"), k("kappa"))
-    volumes = setting_dim.volumes(merged.get("volumes"), k("volumes"), dim)
-    singular = setting.singular(merged["singular"], k("singular"), methods)
-    setting_dim.singular_in(singular, k("singular"), dim)
+    volumes = setting.volumes(merged.get("volumes"), k("volumes"), dim)
+    singular = setting.singular(merged["singular"], k("singular"), methods, dim)
     figs, exps = _figures_and_claims(key, k, raw, merged)
     eta = setting.eta(merged["eta"], k("eta"), methods)
     if files:

@@ -1,10 +1,31 @@
-"""One check per setting of a scene: ``check(value, key, ...)`` returns the value
-normalised or raises :class:`sphconv.errors.ConfigError` naming ``key``.
+"""One check per setting of a scene, in every dimension: ``check(value, key, ...)``
+returns the value normalised or raises :class:`sphconv.errors.ConfigError` naming ``key``.
 
-Shared by the scenes of a study file and its ``[defaults]`` (config.py); built on the
-generic checks of :mod:`sphconv.config.validate`.  A list setting given a table is an error at
-the setting's own key (``validate.listed``), and each item is checked at its own key
+Shared by the scenes of a study file and its ``[defaults]`` (sphconv.config.load); built
+on the generic checks of :mod:`sphconv.values`.  A list setting given a table is an error
+at the setting's own key (``listed``), and each item is checked at its own key
 (``methods[1]``, ``functions[0].p``).
+
+The checks whose allowed values depend on the scene's dimension take ``dim`` (1, 2 or
+3; ``dim=None`` for a ``[defaults]`` setting that scenes of several dims may use, which
+skips what only a scene can tell).  With ``dim=1`` each gives what the 1D check gave
+before 2D and 3D existed (the same values, the same messages), so every 1D study file
+reads as it did:
+
+* :func:`dim`       1, 2 or 3 (default 1);
+* :func:`domain`    ``[a, b]`` (every axis) or ``[[a_0, b_0], [a_1, b_1], ...]`` (one
+                    interval per axis, 2D and 3D only): ``(lo, hi)`` tuples of ``dim``
+                    floats;
+* :func:`layout`    the registry entry of the layout in ``dim``
+                    (:func:`sphconv.particles.box.layout_for`);
+* :func:`volumes`   uniform or voronoi in 1D, uniform or shepard in 2D and 3D;
+* :func:`methods`   registered or user methods, each running in ``dim`` (``Method.dims``);
+* :func:`singular`  a policy every method allows; 2D and 3D have only ``nan`` (the
+                    fallback and lstsq policies are built on the 1D engine);
+* :func:`functions` every function accepts ``dim`` (and a user's is checked on the box).
+
+The other settings (eta, seeds, kernels, kappa, figures, names, layout parameters) are
+checked the same way in every dimension.
 """
 from __future__ import annotations
 
@@ -16,13 +37,14 @@ from sphconv.plots.figures import validate_figures
 from sphconv.kernels.shapes import KERNELS
 from sphconv.errors import ConfigError
 from sphconv.limits import MAX_SEED
-from sphconv.methods import METHODS
+from sphconv.methods import METHODS, get_method
 from sphconv.plugin.discover import is_spec
 from sphconv.api.policy import POLICIES, check_policy
-from sphconv.config.validate import check_keys, choice, fail, integer, listed, number, pair, string
+from sphconv.particles.box import DIMS, layout_for
+from sphconv.values import check_keys, choice, fail, integer, listed, number, pair, string
 
-__all__ = ["functions", "eta", "param_values", "seeds", "positive", "volumes", "figures",
-           "name", "domain", "methods", "singular", "kernels"]
+__all__ = ["dim", "domain", "layout", "functions", "eta", "param_values", "seeds", "positive",
+           "volumes", "figures", "name", "methods", "singular", "kernels"]
 
 _NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
 
@@ -151,9 +173,19 @@ def positive(v, key):
     return None if v is None else number(v, key, positive=True)
 
 
-def volumes(v, key):
-    """A volume rule, or None (the layout's default)."""
-    return None if v is None else choice(v, key, ("uniform", "voronoi"), "volume rule")
+def volumes(v, key, dim=1):
+    """A volume rule, or None (the layout's default): uniform or voronoi in 1D, uniform
+    or shepard (1 / sum_j W_ij with the scene's kernel and h) in 2D and 3D; any of the
+    three for ``dim=None`` (a ``[defaults]`` rule)."""
+    if dim is None:
+        return None if v is None else choice(v, key, ("uniform", "voronoi", "shepard"),
+                                             "volume rule")
+    if dim == 1:
+        return None if v is None else choice(v, key, ("uniform", "voronoi"), "volume rule")
+    if v == "voronoi":
+        fail(key, f"volumes = \"voronoi\" is 1D only (sphconv has no Voronoi volumes in "
+                  f"dim {dim}); use \"uniform\" or \"shepard\"")
+    return None if v is None else choice(v, key, ("uniform", "shepard"), "volume rule")
 
 
 def figures(v, key):
@@ -171,8 +203,31 @@ def name(v, key, what):
     return name
 
 
-def domain(v, key):
-    """The domain ``(a, b)``: finite, ``a < b``, ``b - a`` finite."""
+def dim(v, key) -> int:
+    """The scene's dimension: 1, 2 or 3."""
+    return integer(v, key, lo=min(DIMS), hi=max(DIMS), why=" (sphconv runs in 1, 2 and 3 "
+                   "dimensions)")
+
+
+def domain(v, key, dim=1):
+    """``(lo, hi)``, two tuples of ``dim`` floats.  ``[a, b]`` is the same interval on
+    every axis; in 2D and 3D a list of ``dim`` intervals gives one per axis (``key[k]``
+    is named for a bad one).  Each interval finite, ``a < b``, ``b - a`` finite."""
+    if isinstance(v, (list, tuple)) and v and all(isinstance(i, (list, tuple)) for i in v):
+        if dim == 1:
+            fail(key, f"one interval per axis is for dim 2 and 3; in 1D give domain = "
+                      f"[a, b]; got {v!r:.80}")
+        if len(v) != dim:
+            fail(key, f"dim = {dim} needs {dim} intervals [[a_0, b_0], ...] (one per axis) "
+                      f"or one [a, b] for every axis; got {len(v)}")
+        ends = [_interval(iv, f"{key}[{k}]") for k, iv in enumerate(v)]
+    else:
+        ends = [_interval(v, key)] * dim
+    return tuple(float(a) for a, _ in ends), tuple(float(b) for _, b in ends)
+
+
+def _interval(v, key):
+    """One interval ``(a, b)``: finite, ``a < b``, ``b - a`` finite."""
     a, b = pair(v, key, form="[a, b]")
     if not b > a:
         fail(key, f"the domain [{a!r}, {b!r}] is empty or reversed; need a < b")
@@ -182,13 +237,29 @@ def domain(v, key):
     return a, b
 
 
-def methods(v, key):
+def layout(v, key, dim=1):
+    """The registry entry of layout ``v`` in dimension ``dim``."""
+    if not isinstance(v, str):
+        fail(key, f"expected a layout name; got {v!r:.80}")
+    try:
+        return layout_for(v, dim)
+    except ValueError as e:
+        fail(key, str(e))
+
+
+def methods(v, key, dim=1):
     """Method names, none twice: registered ones, ``"module:attr"`` specs of user
-    methods, or the names installed plugins register (``sphconv.plugin``)."""
+    methods, or the names installed plugins register (``sphconv.plugin``); each runs in
+    dimension ``dim`` (``Method.dims``; ``dim=None`` skips that check)."""
     methods = tuple(_method(m, f"{key}[{j}]")
                     for j, m in enumerate(listed(v, key, what="method names")))
     if len(set(methods)) != len(methods):
         fail(key, f"lists a method twice: {list(methods)}")
+    for j, m in enumerate(methods if dim is not None else ()):
+        dims = get_method(m).dims
+        if dim not in dims:
+            fail(f"{key}[{j}]", f"method {m!r} runs in dim {', '.join(map(str, dims))}"
+                                f", not in dim {dim}")
     return methods
 
 
@@ -214,13 +285,18 @@ def _method(m, key):
     return choice(m, key, METHODS, "method")
 
 
-def singular(v, key, methods):
-    """The singular policy, which every method of the scene must allow."""
+def singular(v, key, methods, dim=1):
+    """The singular policy, which every method of the scene must allow; in 2D and 3D
+    only ``nan``."""
     singular = choice(v, key, POLICIES, "singular policy")
     for m in methods:
         why = check_policy(singular, m)
         if why:
             fail(key, why + "; use singular = \"fallback\" or \"nan\" for it")
+    if dim is not None and dim > 1 and singular != "nan":
+        fail(key, f"singular = {singular!r} is 1D only (its fallback and least-squares "
+                  f"solves are built on the 1D engine); in dim {dim} use singular = \"nan\": "
+                  "flagged particles are NaN and counted")
     return singular
 
 

@@ -26,7 +26,7 @@ import math
 from sphconv.limits import MAX_DX_LEVELS, MAX_ROWS
 from sphconv.particles.line import SpacingTooFine, n_intervals
 from sphconv.particles.box import n_intervals_nd
-from sphconv.config.validate import check_keys, fail, integer, listed, number
+from sphconv.values import check_keys, fail, integer, listed, number
 
 __all__ = ["dx_levels", "check_product", "check_support", "scene_rows", "bytes_per_particle",
            "memory_estimate"]

@@ -39,7 +39,7 @@ import numpy as np
 
 from sphconv.particles import files as pf
 from sphconv.limits import MAX_DX_LEVELS
-from sphconv.config.validate import check_keys, fail, listed, number, string
+from sphconv.values import check_keys, fail, listed, number, string
 
 __all__ = ["file_layout", "study_folder"]
 

@@ -84,7 +84,7 @@ from sphconv.errors import UserError
 from sphconv.results.schema import ERROR_COLUMNS, SERIES_KEYS
 from sphconv.analysis.series import reader_keys
 from sphconv.util import did_you_mean, fmt_value
-from sphconv.config.validate import check_keys, choice, fail, number
+from sphconv.values import check_keys, choice, fail, number
 
 __all__ = ["FIGURE_KINDS", "FIGURE_KEYS", "MAP_KINDS", "MAP_KEYS", "MAP_MAX_PARTICLES",
            "MAP_ETA", "FORMATS", "TIME_COLUMNS", "METHOD_STYLES", "FAIL_COLOUR",

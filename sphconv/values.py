@@ -1,24 +1,44 @@
-"""Checks of configuration values, each error naming the key path of the value.
+"""Checks of user values: the one rule for what a number is, and the checks of
+configuration values whose errors name a key path.
 
-One set of helpers for every reader of a study: the TOML reader (config.py), the
-claims (claims/schema.py) and the figure entries (figures.py).  Each helper takes the
-value and its key path (e.g. ``scenes[1].eta[2]``), returns the value normalised
-(numbers as float) and raises :class:`sphconv.errors.ConfigError` with ``key`` set
-and no file path: the config reader adds the path of the file it reads (so the
-same validator serves a manifest entry, which has no file).
+The rule (every validator of sphconv uses it: the study reader, the claims and figure
+entries, the API's arguments, the layouts' and functions' parameters, the command-line
+options):
+
+* a **number** is a real number: a Python or NumPy int or float (:data:`REAL_TYPES`);
+  never a bool (``True`` is an int to Python, but TOML and JSON tell them apart), a
+  complex, a string or None (:func:`is_real`);
+* NaN is never accepted, and neither is inf, except as the open end of a range that
+  says so (``allow_inf``: a claim's ``range = [1.5, inf]``) (:func:`is_finite_real`);
+* a **whole number** is a Python or NumPy int, never a bool (:func:`is_whole`).
+
+The key-path checks (:func:`number`, :func:`integer`, :func:`choice`, ...) serve every
+reader of a study: the TOML reader (sphconv.config), the claims (sphconv.claims.schema),
+the figure entries (sphconv.plots.figures) and the particle-file scenes
+(sphconv.particles.file_scenes).  Each takes the value and its key path (e.g.
+``scenes[1].eta[2]``), returns the value normalised (numbers as float) and raises
+:class:`sphconv.errors.ConfigError` with ``key`` set and no file path: the config reader
+adds the path of the file it reads (so the same validator serves a manifest entry,
+which has no file).  The validators that raise ValueError naming an argument (the API,
+the registries) keep their own messages and test with the predicates above.
 
 Messages say what was given and what is allowed, with the closest valid name
 suggested (``did you mean``) where a name is wrong.
+
+This module is on the ground floor: it imports only :mod:`sphconv.errors`,
+:mod:`sphconv.util` and NumPy, so every package may use it.
 """
 from __future__ import annotations
 
 import math
 from typing import NoReturn
 
+import numpy as np
+
 from sphconv.errors import ConfigError
 from sphconv.util import unknown_name
 
-__all__ = ["fail", "is_number", "number", "integer", "string", "boolean", "choice", "listed",
+__all__ = ["REAL_TYPES", "is_real", "is_finite_real", "is_whole", "fail", "is_number", "number", "integer", "string", "boolean", "choice", "listed",
            "pair", "check_keys"]
 
 
@@ -40,8 +60,14 @@ def fail(key: str | None, message: str) -> NoReturn:
     raise ConfigError(message, key=key)
 
 
-def is_number(v) -> bool:
-    """Whether ``v`` is an int or a float (a bool is not a number here: TOML has both).
+#: The types of a real number: Python's and NumPy's ints and floats (a bool is an int to
+#: Python, and NumPy's bool is neither: :func:`is_real` refuses both).
+REAL_TYPES = (int, float, np.integer, np.floating)
+
+
+def is_real(v) -> bool:
+    """Whether ``v`` is a real number: an int or a float, Python's or NumPy's; not a bool,
+    not a complex (finite or not: see :func:`is_finite_real`).
 
     Parameters
     ----------
@@ -52,7 +78,53 @@ def is_number(v) -> bool:
     -------
     bool
     """
-    return isinstance(v, (int, float)) and not isinstance(v, bool)
+    return isinstance(v, REAL_TYPES) and not isinstance(v, bool)
+
+
+def is_finite_real(v) -> bool:
+    """Whether ``v`` is a real number (:func:`is_real`) that is neither NaN nor inf.
+
+    Parameters
+    ----------
+    v
+        Any value.
+
+    Returns
+    -------
+    bool
+    """
+    return is_real(v) and math.isfinite(v)
+
+
+def is_whole(v) -> bool:
+    """Whether ``v`` is a whole number: an int, Python's or NumPy's, not a bool (a float
+    such as ``2.0`` is not).
+
+    Parameters
+    ----------
+    v
+        Any value.
+
+    Returns
+    -------
+    bool
+    """
+    return isinstance(v, (int, np.integer)) and not isinstance(v, bool)
+
+
+def is_number(v) -> bool:
+    """Whether ``v`` is a number: :func:`is_real` (the name the key-path checks use).
+
+    Parameters
+    ----------
+    v
+        Any value.
+
+    Returns
+    -------
+    bool
+    """
+    return is_real(v)
 
 
 def number(v, key: str, *, positive: bool = False, lo: float | None = None,
@@ -78,7 +150,7 @@ def number(v, key: str, *, positive: bool = False, lo: float | None = None,
         "expected a number", "expected a finite number", "must be positive",
         "must be >= lo", "must be <= hi" / "must be < hi".
     """
-    if not is_number(v):
+    if not is_real(v):
         fail(key, f"expected a number; got {v!r}")
     v = float(v)
     if math.isnan(v) or (math.isinf(v) and not allow_inf):
@@ -94,7 +166,7 @@ def number(v, key: str, *, positive: bool = False, lo: float | None = None,
 
 def integer(v, key: str, *, lo: int | None = None, hi: int | None = None,
             why: str = "") -> int:
-    """Check a whole number (an int, not a bool or a float).
+    """Check a whole number (:func:`is_whole`: an int, not a bool or a float).
 
     Parameters
     ----------
@@ -110,20 +182,20 @@ def integer(v, key: str, *, lo: int | None = None, hi: int | None = None,
     Returns
     -------
     int
-        ``v`` unchanged.
+        ``v`` as a Python int.
 
     Raises
     ------
     ConfigError
         "expected a whole number", "must be >= lo" or "must be <= hi".
     """
-    if isinstance(v, bool) or not isinstance(v, int):
+    if not is_whole(v):
         fail(key, f"expected a whole number; got {v!r}")
     if lo is not None and v < lo:
         fail(key, f"must be >= {lo}; got {v!r}")
     if hi is not None and v > hi:
         fail(key, f"must be <= {hi:,}{why}; got {v:,}")
-    return v
+    return int(v)
 
 
 def string(v, key: str, *, nonempty: bool = False) -> str:
