@@ -14,6 +14,7 @@ from pathlib import Path
 
 import click
 
+from sphconv.config.run_table import EXECUTORS
 from sphconv.errors import UserError
 from sphconv.limits import MAX_BUDGET_S, MAX_RETRIES, MAX_WORKERS
 from sphconv.results.fileio import WriteError
@@ -98,7 +99,7 @@ def main():
 @click.option("--budget", type=_FiniteFloat(min=0.0, max=MAX_BUDGET_S), default=None,
               help="Override every scene's timing budget in seconds (0: the quickest timing, the "
                    "minimum repeats of one call each, uncalibrated; for smoke runs).")
-@click.option("--executor", type=click.Choice(["inprocess", "processes", "dask"]), default=None,
+@click.option("--executor", type=click.Choice(EXECUTORS), default=None,
               help="Where cases run: in this process (default), a local pool of worker "
               "processes, or a dask cluster (pip install 'sphconv[dask]'); the study's [run] "
               "table may set it.")

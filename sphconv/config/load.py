@@ -44,15 +44,15 @@ from sphconv.plots.figures import MAP_KINDS, near
 from sphconv.config import scene as setting
 from sphconv.fields.registry import FieldSpec
 from sphconv.kernels.shapes import KERNELS
-from sphconv.limits import (MAX_BUDGET_S, MAX_REPEATS, MAX_RETRIES, MAX_ROWS, MAX_STUDY_BYTES,
-                     MAX_WORKERS)
+from sphconv.limits import MAX_BUDGET_S, MAX_REPEATS, MAX_ROWS, MAX_STUDY_BYTES
 from sphconv.particles.file_scenes import file_layout
 from sphconv.particles.line import LAYOUTS
 from sphconv.particles.box import LAYOUTS_ND, layout_param_defaults_nd
 from sphconv.plugin.discover import add_study_folder
+from sphconv.config.run_table import run_table
 from sphconv.config.sizes import check_product, check_support, dx_levels, scene_rows
 from sphconv.timing import Timing
-from sphconv.values import boolean, check_keys, choice, fail, integer, number, string
+from sphconv.values import check_keys, choice, fail, integer, number, string
 
 __all__ = ["Study", "Scene", "Timing", "load_study", "parse_study", "reduced", "SCENE_KEYS"]
 
@@ -354,30 +354,7 @@ def _study(data: dict, text: str, path: str) -> Study:
         string(out, "study.out", nonempty=True)
     return Study(name=name, description=string(st.get("description", ""), "study.description"),
                  out=out, path=path, text=text, scenes=tuple(scenes),
-                 run=_run_table(data.get("run", {})))
-
-
-def _run_table(raw):
-    """[run]: where the cases run (command-line options win over it)."""
-    check_keys(raw, "run", ("executor", "scheduler", "jobs", "threads_per_worker",
-                            "exclusive_timing", "retries"))
-    out = {}
-    if "executor" in raw:
-        from sphconv.run.executors.base import EXECUTORS  # light: no dask, no worker code
-
-        out["executor"] = choice(raw["executor"], "run.executor", EXECUTORS, "executor")
-    if "scheduler" in raw:
-        out["scheduler"] = string(raw["scheduler"], "run.scheduler")
-    for k in ("jobs", "threads_per_worker"):
-        if k in raw:
-            out[k] = integer(raw[k], f"run.{k}", lo=1, hi=MAX_WORKERS,
-                             why=" (sphconv.limits.MAX_WORKERS)")
-    if "retries" in raw:
-        out["retries"] = integer(raw["retries"], "run.retries", lo=0, hi=MAX_RETRIES,
-                                 why=" (sphconv.limits.MAX_RETRIES)")
-    if "exclusive_timing" in raw:
-        out["exclusive_timing"] = boolean(raw["exclusive_timing"], "run.exclusive_timing")
-    return out
+                 run=run_table(data.get("run", {})))
 
 
 def reduced(study: Study, max_levels: int | None = None, budget_s: float | None = None) -> Study:

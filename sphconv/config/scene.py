@@ -38,7 +38,9 @@ from sphconv.kernels.shapes import KERNELS
 from sphconv.errors import ConfigError
 from sphconv.limits import MAX_SEED
 from sphconv.methods import METHODS, get_method
-from sphconv.plugin.discover import is_spec
+from sphconv.fields import user as user_fields
+from sphconv.plugin.discover import entry_point_names, is_spec
+from sphconv.plugin.run import find_method
 from sphconv.api.policy import POLICIES, check_policy
 from sphconv.particles.box import DIMS, layout_for
 from sphconv.values import check_keys, choice, fail, integer, listed, number, pair, string
@@ -102,8 +104,6 @@ def functions(v, key, dim=1, box=None):
 def _user_function(k, name, label, params, dim, box):
     """A user's ``"module:function"`` entry at ``k`` (its label already checked), loaded
     and checked (see functions)."""
-    from sphconv.fields import user as user_fields
-
     try:
         spec = make_field(name, label=label, **params)
         user_fields.load(name)
@@ -267,9 +267,6 @@ def _method(m, key):
     """One method name: a built-in one, else a user's, loaded now (so that a wrong spec or
     a broken plugin is reported with its key path, before anything runs)."""
     if isinstance(m, str) and m not in METHODS:
-        from sphconv.plugin.run import find_method
-        from sphconv.plugin.discover import entry_point_names
-
         try:
             find_method(m)
             return m

@@ -7,11 +7,12 @@ import os
 import signal
 import threading
 
+from sphconv.config.run_table import EXECUTORS
 from sphconv.results.machine import available_cores
 
 __all__ = ["EXECUTORS", "DASK_HINT", "WorkerLost", "available_cores", "split_groups"]
 
-EXECUTORS = ("inprocess", "processes", "dask")
+# EXECUTORS (the executor names) is sphconv.config.run_table's, re-exported here.
 DASK_HINT = ("--executor dask needs the optional dask extra: pip install 'sphconv[dask]' "
              "(or pip install 'dask[distributed]')")
 
