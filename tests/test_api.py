@@ -85,9 +85,9 @@ def test_bad_kappa(case, kappa):
     _bad(case, r"kappa must be a positive finite number", kappa=kappa)
 
 
-@pytest.mark.parametrize("cond_limit", [0.0, -1.0, math.nan, "1e12", None])
-def test_bad_cond_limit(case, cond_limit):
-    _bad(case, r"cond_limit must be a positive number", cond_limit=cond_limit)
+@pytest.mark.parametrize("cond_limit", [0.0, -1.0, math.nan, math.inf, True, "1e12", None])
+def test_bad_cond_limit(case, cond_limit):  # inf: one rule for every validator (sphconv.values)
+    _bad(case, r"cond_limit must be a positive finite number", cond_limit=cond_limit)
 
 
 @pytest.mark.parametrize("name", ["x", "volume", "f"])
@@ -210,7 +210,7 @@ def test_bind_call_rewrites_its_result_and_bind_validates(case):
     assert np.array_equal(res.grad, first)
     with pytest.raises(ValueError, match=r"f has 3 values but x has"):
         sphconv.api.core.bind("rk2", prep, f[:3])
-    with pytest.raises(ValueError, match=r"cond_limit must be a positive number"):
+    with pytest.raises(ValueError, match=r"cond_limit must be a positive finite number"):
         sphconv.api.core.bind("rk2", prep, f, 0.0)
 
 

@@ -341,8 +341,8 @@ def test_bad_scalars_are_named():
         _raises(r"^h must be a positive finite number", h=h)
     for kappa in (0.0, -2.0, np.nan, "2"):
         _raises(r"^kappa must be a positive finite number", kappa=kappa)
-    for limit in (0.0, -1.0, np.nan):
-        _raises(r"^cond_limit must be a positive number", cond_limit=limit)
+    for limit in (0.0, -1.0, np.nan, np.inf, True):  # inf: one rule (sphconv.values)
+        _raises(r"^cond_limit must be a positive finite number", cond_limit=limit)
     _raises(r"method", method="rk9_ig")
     _raises(r"kernel", kernel="cubic")
 

@@ -38,7 +38,6 @@ the 1D result shapes, (N,) or (N, m).
 from __future__ import annotations
 
 import functools
-import math
 from dataclasses import dataclass
 
 import numba
@@ -54,6 +53,7 @@ from sphconv.methods.cells.rk import rk_tables
 from sphconv.neighbours import windows_and_pairs
 from sphconv.statuses import FLAG_NAMES
 from sphconv.threads import limit_threads, threads_for
+from sphconv.values import is_finite_real
 
 __all__ = ["gradient", "GradientResult", "DEFAULT_COND_LIMIT", "prepare", "Prepared", "Windows",
            "bind", "run_prepared", "evaluate_into", "BoundCall"]
@@ -235,12 +235,10 @@ def _finite(name, arr):
         raise ValueError(f"{name} must be finite; {name}[{bad}] = {arr[bad]!r}")
 
 
-def _positive_number(name, value, finite=True):
-    if isinstance(value, bool) or not (
-            isinstance(value, (int, float, np.integer, np.floating)) and value > 0
-            and (not finite or math.isfinite(value))):
-        kind = "a positive finite number" if finite else "a positive number"
-        raise ValueError(f"{name} must be {kind}; got {value!r}")
+def _positive_number(name, value):
+    """ValueError unless ``value`` is a positive finite real number (sphconv.values)."""
+    if not (is_finite_real(value) and value > 0):
+        raise ValueError(f"{name} must be a positive finite number; got {value!r}")
 
 
 def _check_positions(x, volume):
@@ -414,7 +412,7 @@ def bind(method: str, prepared: Prepared | PreparedND, f: ArrayLike,
     (no allocation; its arrays are overwritten), else a new one.
     """
     meth = get_method(method)
-    _positive_number("cond_limit", cond_limit, finite=False)
+    _positive_number("cond_limit", cond_limit)
     if isinstance(prepared, Prepared) and (meth.routine is None or np.ndim(f) == 2):
         prepared = prepared.as_nd
     if not isinstance(prepared, Prepared):
@@ -487,7 +485,7 @@ def gradient(method: str, x: ArrayLike, volume: ArrayLike, f: ArrayLike, h: floa
     prepare, run_prepared : the same in two steps, to reuse the particles.
     """
     meth = get_method(method)
-    _positive_number("cond_limit", cond_limit, finite=False)
+    _positive_number("cond_limit", cond_limit)
     prepared = prepare(x, volume, h, kernel, kappa)
     if isinstance(prepared, Prepared) and (meth.routine is None or np.ndim(f) == 2):
         prepared = prepared.as_nd

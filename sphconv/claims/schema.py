@@ -10,7 +10,8 @@ from __future__ import annotations
 from sphconv.results.schema import ERROR_COLUMNS
 from sphconv.analysis.series import reader_keys
 from sphconv.statuses import CLAIM_STATUSES
-from sphconv.values import boolean, check_keys, choice, fail, is_number, number, pair, string
+from sphconv.values import (boolean, check_keys, choice, fail, is_finite_real, is_number, number, pair,
+                            string)
 
 __all__ = ["KINDS", "STATUSES", "SELECT_KEYS", "GROUP_KEYS", "QUANTITIES", "SLOPE_QUANTITIES",
            "validate_expectation"]
@@ -31,7 +32,7 @@ _COMMON = ("kind", "claim", "id", "status", "note")
 
 
 def _scalar(v, key):
-    if isinstance(v, bool) or not isinstance(v, (str, int, float)):
+    if not (isinstance(v, str) or is_finite_real(v)):
         fail(key, f"expected a string or a number; got {v!r}")
     return v
 

@@ -19,6 +19,7 @@ from sphconv.errors import UserError
 from sphconv.limits import MAX_BUDGET_S, MAX_RETRIES, MAX_WORKERS
 from sphconv.results.fileio import WriteError
 from sphconv.results.store import atomic_write
+from sphconv.values import is_finite_real
 
 EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 1, 2, 130
 
@@ -43,7 +44,7 @@ class _FiniteFloat(click.FloatRange):
 
     def convert(self, value, param, ctx):
         v = super().convert(value, param, ctx)
-        if not math.isfinite(v):
+        if not is_finite_real(v):
             self.fail(f"{v!r} is not a finite number.", param, ctx)
         return v
 

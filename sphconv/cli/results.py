@@ -11,6 +11,7 @@ import click
 
 from sphconv.results.compare import DEFAULT_ATOL, DEFAULT_RTOL
 from sphconv.limits import MAX_ROWS
+from sphconv.values import is_finite_real
 
 
 class _Finite(click.FloatRange):
@@ -20,7 +21,7 @@ class _Finite(click.FloatRange):
 
     def convert(self, value, param, ctx):
         v = super().convert(value, param, ctx)
-        if v != v or v in (float("inf"), float("-inf")):
+        if not is_finite_real(v):
             self.fail(f"{v!r} is not a finite number.", param, ctx)
         return v
 

@@ -66,6 +66,7 @@ import math
 import numpy as np
 
 from sphconv.limits import MAX_DEGREE
+from sphconv.values import is_finite_real, is_whole
 
 __all__ = ["ENTRIES", "MAX_TERMS", "MAX_DIM"]
 
@@ -201,8 +202,7 @@ def _bump(x, c, width, scale, offset):
 
 
 def _is_number(v) -> bool:
-    return (isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
-            and math.isfinite(v))
+    return is_finite_real(v)  # the one rule of sphconv.values
 
 
 def _real(where, v):
@@ -226,11 +226,10 @@ def _vector(where, v, *, scalar_ok=True, lo=1, hi=MAX_DIM):
 
 
 def _whole(v) -> bool:
-    if isinstance(v, bool):
-        return False
-    if isinstance(v, (int, np.integer)):
+    """A whole number >= 0: an int, or a finite float of whole value (``2.0``)."""
+    if is_whole(v):
         return v >= 0
-    return isinstance(v, (float, np.floating)) and math.isfinite(v) and v >= 0 and v == int(v)
+    return is_finite_real(v) and v >= 0 and v == int(v)
 
 
 def _terms(where, v):

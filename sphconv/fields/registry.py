@@ -75,6 +75,7 @@ from sphconv._jit import jit
 from sphconv.limits import MAX_DEGREE
 from sphconv.results.machine import numba_svml
 from sphconv.util import did_you_mean, lookup
+from sphconv.values import is_finite_real, is_whole
 
 __all__ = ["Field", "FieldSpec", "FIELDS", "make_field", "check_field_param", "check_label",
            "MAX_LABEL"]
@@ -449,8 +450,7 @@ def check_field_param(name: str, key: str, value):
                              f"finite real numbers; got {value!r:.80}")
         return [float(v) for v in items]
     if key == "p":
-        if (isinstance(value, bool) or not isinstance(value, (int, np.integer))
-                or not 0 <= value <= MAX_DEGREE):
+        if not is_whole(value) or not 0 <= value <= MAX_DEGREE:
             raise ValueError(f"{where} must be a whole number in [0, {MAX_DEGREE}]; "
                              f"got {value!r:.80}")
         return int(value)
@@ -463,5 +463,4 @@ def check_field_param(name: str, key: str, value):
 
 
 def _is_number(v) -> bool:
-    return (isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
-            and math.isfinite(v))
+    return is_finite_real(v)  # the one rule of sphconv.values

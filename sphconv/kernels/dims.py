@@ -39,6 +39,7 @@ from numba import literally, types, uint64
 from numba.extending import overload
 
 from sphconv._jit import JIT_OPTIONS, NativeFunction, call_native, jit
+from sphconv.values import is_whole
 
 __all__ = ["DIMS", "for_dim", "AddressIndex", "literal_address", "ShapeIndex", "shape_eval",
            "sigma_table"]
@@ -298,8 +299,9 @@ def sigma_table() -> dict:
 def for_dim(kernel, d: int):
     """The ``Kernel`` of dimension ``d`` (module docstring); ValueError for a dimension
     outside 1..3 or a kernel without a normalisation there."""
-    if isinstance(d, bool) or not isinstance(d, int) or d not in DIMS:
+    if not is_whole(d) or d not in DIMS:
         raise ValueError(f"dimension must be one of {', '.join(map(str, DIMS))}; got {d!r}")
+    d = int(d)
     if d == 1:
         return kernel
     sig = _SIGMA.get(kernel.name, (None,) * 3)[d - 1]

@@ -57,6 +57,7 @@ import numpy as np
 from numba import prange
 
 from sphconv._jit import jit
+from sphconv.values import is_finite_real
 
 __all__ = ["CellList", "stencil_runs", "cell_coords", "distance", "grid_for"]
 
@@ -277,12 +278,9 @@ def _checked(x, radius) -> tuple[np.ndarray, float]:
     if not (np.issubdtype(x.dtype, np.integer) or np.issubdtype(x.dtype, np.floating)):
         raise ValueError(f"x: positions must be real numbers, got dtype {x.dtype}")
     x = np.ascontiguousarray(x, dtype=np.float64)
-    try:
-        r = float(radius)
-    except (TypeError, ValueError):
-        raise ValueError(f"radius: must be a positive finite number, got {radius!r}") from None
-    if not (math.isfinite(r) and r > 0.0):
+    if not (is_finite_real(radius) and radius > 0.0):
         raise ValueError(f"radius: must be a positive finite number, got {radius!r}")
+    r = float(radius)
     return x, r
 
 

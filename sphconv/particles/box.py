@@ -83,9 +83,10 @@ import numpy as np
 
 from sphconv.limits import MAX_PARTICLES
 from sphconv.particles import stress
-from sphconv.particles.line import (_GAP, _REAL, LAYOUTS, Layout, LayoutParam, SpacingTooFine, _cells,
+from sphconv.particles.line import (_GAP, LAYOUTS, Layout, LayoutParam, SpacingTooFine, _cells,
                         _finite, _nodes, _one_of, _real, layout_param_defaults, n_intervals)
 from sphconv.util import did_you_mean, lookup
+from sphconv.values import is_finite_real, is_whole
 
 __all__ = ["LAYOUTS_ND", "LayoutND", "DIMS", "get_layout_nd", "layout_for", "check_dim",
            "box", "n_intervals_nd", "hex_rows", "check_volumes", "shepard_volumes",
@@ -102,7 +103,7 @@ _ROW_TOL = 1e-9
 def check_dim(dim) -> int:
     """``dim`` as an int if it is a whole number in :data:`DIMS` (not a bool);
     ValueError naming ``dim`` and the allowed values otherwise."""
-    if isinstance(dim, bool) or not isinstance(dim, (int, np.integer)) or int(dim) not in DIMS:
+    if not is_whole(dim) or int(dim) not in DIMS:
         raise ValueError(f"dim must be one of {', '.join(map(str, DIMS))}; got {dim!r}")
     return int(dim)
 
@@ -360,7 +361,7 @@ def n_intervals_nd(a, b, dx) -> tuple[int, ...]:
 
 
 def _positive(name, v) -> float:
-    if isinstance(v, bool) or not isinstance(v, _REAL) or not (math.isfinite(v) and v > 0):
+    if not (is_finite_real(v) and v > 0):
         raise ValueError(f"{name} must be a positive finite number; got {v!r}")
     return float(v)
 
@@ -440,7 +441,7 @@ def make_particles_nd(layout, a, b, dx, *, dim, seed=0, volumes=None, h=None,
     dx = float(dx)
     checked = entry.check_params(params)
     entry.check_size(n, checked)
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+    if not is_whole(seed) or seed < 0:
         raise ValueError(f"seed must be a whole number >= 0; got {seed!r}")
     rule = check_volumes(volumes, dim, "uniform", h, kernel, kappa)
     rng = np.random.default_rng(seed)

@@ -48,12 +48,11 @@ import numpy as np
 
 from sphconv.limits import MAX_INTERVALS
 from sphconv.util import did_you_mean, lookup
+from sphconv.values import is_real, is_whole
 
 __all__ = ["LAYOUTS", "Layout", "LayoutParam", "get_layout", "make_particles",
            "voronoi_volumes", "n_intervals", "SpacingTooFine", "layout_param_defaults",
            "describe_layout_params"]
-
-_REAL = (int, float, np.integer, np.floating)
 
 
 class SpacingTooFine(ValueError):
@@ -64,7 +63,7 @@ class SpacingTooFine(ValueError):
 def _finite(name: str, v) -> float:
     """``v`` as a float if it is a finite real number (not a bool); ValueError naming
     ``name`` otherwise."""
-    if isinstance(v, bool) or not isinstance(v, _REAL):
+    if not is_real(v):
         raise ValueError(f"{name} must be a real number; got {v!r}")
     if not math.isfinite(v):
         raise ValueError(f"{name} must be finite; got {v!r}")
@@ -132,7 +131,7 @@ def _real(what: str, lo: float, hi: float | None = None, *, lo_open: bool = Fals
                    f"{'inf)' if hi is None else f'{hi:g}' + (')' if hi_open else ']')}")
 
     def check(v) -> float:
-        ok = isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
+        ok = is_real(v)
         if ok:
             v = float(v)
             ok = (math.isfinite(v) and (v > lo if lo_open else v >= lo)
@@ -447,7 +446,7 @@ def make_particles(layout: str, a: float, b: float, dx: float, *, dim: int = 1, 
     a, b, dx = float(a), float(b), float(dx)
     checked = entry.check_params(params)
     entry.check_size(n, checked)
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+    if not is_whole(seed) or seed < 0:
         raise ValueError(f"seed must be a whole number >= 0; got {seed!r}")
     volumes = particles_nd.check_volumes(
         volumes, 1, "uniform" if entry.uniform_volumes else "voronoi", h, kernel, kappa)

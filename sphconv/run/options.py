@@ -21,6 +21,7 @@ from dataclasses import asdict
 
 from sphconv.errors import UserError
 from sphconv.util import did_you_mean, fmt_value, unknown_name
+from sphconv.values import is_finite_real
 
 __all__ = ["parse_particles_filter", "matches", "select_particles", "refuse_shrinking"]
 
@@ -92,7 +93,7 @@ def _number(where: str, value: str) -> float:
         v = float(value)
     except ValueError:
         raise UserError(f"{where}: expected a number") from None
-    if not math.isfinite(v):
+    if not is_finite_real(v):
         raise UserError(f"{where}: expected a finite number")
     return v
 
