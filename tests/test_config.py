@@ -167,6 +167,40 @@ def test_loading_a_study_imports_neither_matplotlib_nor_pandas():
     assert _imported_by_loading() == []
 
 
+def test_the_config_package_exports_the_reader_and_never_imports_the_runner():
+    """``from sphconv.config import load_study`` (the README's) is the reader itself, and
+    importing the package loads nothing of sphconv.run or sphconv.cli (the run package
+    imports config, never the other way: issue 22's config <-> study cycle)."""
+    import sphconv.config
+    from sphconv.config import load
+    from sphconv.config import load_study, parse_study
+
+    assert load_study is load.load_study and parse_study is load.parse_study
+    assert set(sphconv.config.__all__) <= set(dir(sphconv.config))
+    code = ("import sys; import sphconv.config; "
+            "print(' '.join(m for m in sys.modules if m.startswith(('sphconv.run', "
+            "'sphconv.cli'))))")
+    done = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,
+                          text=True, check=True)
+    assert done.stdout.split() == []
+
+
+def test_one_list_of_executors():
+    """The [run] table, the command line and make_executor share one list of names."""
+    import click
+
+    from sphconv.cli.main import main
+    from sphconv.config import EXECUTORS
+    from sphconv.run import executors
+
+    assert executors.EXECUTORS is EXECUTORS
+    option = next(o for o in main.commands["run"].params if o.name == "executor")
+    assert isinstance(option.type, click.Choice) and tuple(option.type.choices) == EXECUTORS
+    for bad in ("threads", "Dask"):
+        with pytest.raises(ConfigError, match="run.executor"):
+            parse_study(GOOD + f'\n[run]\nexecutor = "{bad}"\n')
+
+
 # ------------------------------------------------------------------ layout parameters
 
 
