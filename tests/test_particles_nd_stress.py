@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 
 import sphconv
-from sphconv.particles import box as particles_nd
 from sphconv.particles import stress as particles_stress
 from sphconv.limits import MAX_PARTICLES
 from sphconv.particles import SpacingTooFine, box_ends, layout_param_defaults, n_intervals

@@ -12,6 +12,8 @@ import math
 
 import click
 
+from sphconv.values import is_finite_real
+
 __all__ = ["EXIT_FAILED", "EXIT_USAGE", "EXIT_INTERRUPTED", "FiniteFloat", "json_value",
            "echo_json"]
 
@@ -26,7 +28,7 @@ class FiniteFloat(click.FloatRange):
 
     def convert(self, value, param, ctx):
         v = super().convert(value, param, ctx)
-        if not math.isfinite(v):
+        if not is_finite_real(v):  # the one rule of sphconv.values
             self.fail(f"{v!r} is not a finite number.", param, ctx)
         return v
 

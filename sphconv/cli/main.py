@@ -17,6 +17,7 @@ from sphconv.cli.common import EXIT_FAILED, EXIT_INTERRUPTED, FiniteFloat, echo_
 from sphconv.cli.init import init
 from sphconv.cli.methods import verify_method
 from sphconv.cli.results import compare_cmd, merge_cmd
+from sphconv.config.run_table import EXECUTORS
 from sphconv.errors import UserError
 from sphconv.limits import MAX_BUDGET_S, MAX_RETRIES, MAX_WORKERS
 from sphconv.results.fileio import WriteError
@@ -88,7 +89,7 @@ def main():
 @click.option("--budget", type=FiniteFloat(min=0.0, max=MAX_BUDGET_S), default=None,
               help="Override every scene's timing budget in seconds (0: the quickest timing, the "
                    "minimum repeats of one call each, uncalibrated; for smoke runs).")
-@click.option("--executor", type=click.Choice(["inprocess", "processes", "dask"]), default=None,
+@click.option("--executor", type=click.Choice(EXECUTORS), default=None,
               help="Where cases run: in this process (default), a local pool of worker "
               "processes, or a dask cluster (pip install 'sphconv[dask]'); the study's [run] "
               "table may set it.")

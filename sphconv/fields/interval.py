@@ -21,13 +21,13 @@ stay the same on every machine.  To add a function, write its evaluator and add 
 """
 from __future__ import annotations
 
-import math
 
 import numpy as np
 
 from sphconv.fields.ops import COS, EXP, SIN, TANH, ipow, libm
 from sphconv.fields.registry import Field
 from sphconv.limits import MAX_DEGREE
+from sphconv.values import is_finite_real, is_whole
 
 __all__ = ["FIELDS", "check_param"]
 
@@ -69,8 +69,7 @@ def _tanh(x, c, width, scale, offset):
 
 
 def _is_number(v) -> bool:
-    return (isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
-            and math.isfinite(v))
+    return is_finite_real(v)  # the one rule of sphconv.values
 
 
 def check_param(name: str, key: str, value, where: str):
@@ -88,8 +87,7 @@ def check_param(name: str, key: str, value, where: str):
                              f"finite real numbers; got {value!r:.80}")
         return [float(v) for v in items]
     if key == "p":
-        if (isinstance(value, bool) or not isinstance(value, (int, np.integer))
-                or not 0 <= value <= MAX_DEGREE):
+        if not is_whole(value) or not 0 <= value <= MAX_DEGREE:
             raise ValueError(f"{where} must be a whole number in [0, {MAX_DEGREE}]; "
                              f"got {value!r:.80}")
         return int(value)

@@ -48,6 +48,7 @@ from sphconv.limits import MAX_PARTICLES
 from sphconv.particles.spacing import DIMS, SpacingTooFine, box, check_dim, n_intervals
 from sphconv.particles.volumes import check_volumes, shepard_volumes, voronoi
 from sphconv.util import did_you_mean, lookup
+from sphconv.values import is_real, is_whole
 
 __all__ = ["LAYOUTS", "Layout", "LayoutEntry", "LayoutParam", "TOUCH", "register",
            "layouts_in", "get_layout", "make_particles", "layout_param_defaults",
@@ -72,7 +73,7 @@ def real_check(what: str, lo: float, hi: float | None = None, *, lo_open: bool =
                    f"{'inf)' if hi is None else f'{hi:g}' + (')' if hi_open else ']')}")
 
     def check(v) -> float:
-        ok = isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
+        ok = is_real(v)
         if ok:
             v = float(v)
             ok = (math.isfinite(v) and (v > lo if lo_open else v >= lo)
@@ -445,7 +446,7 @@ def make_particles(layout: str, a, b, dx: float, *, dim: int = 1, seed: int = 0,
     dx = float(dx)
     checked = form.check_params(params)
     form.check_size(n, checked)
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+    if not is_whole(seed) or seed < 0:
         raise ValueError(f"seed must be a whole number >= 0; got {seed!r}")
     default = "uniform" if dim > 1 or form.uniform_volumes else "voronoi"
     rule = check_volumes(volumes, dim, default, h, kernel, kappa)

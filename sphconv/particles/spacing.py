@@ -17,13 +17,13 @@ import math
 import numpy as np
 
 from sphconv.limits import MAX_INTERVALS
+from sphconv.values import is_real, is_whole
 
-__all__ = ["DIMS", "REAL", "SpacingTooFine", "finite_real", "check_dim", "box", "n_intervals"]
+__all__ = ["DIMS", "SpacingTooFine", "finite_real", "check_dim", "box", "n_intervals"]
 
 #: The dimensions sphconv builds particles in.
 DIMS = (1, 2, 3)
 #: The types a real number may have (a bool is refused separately).
-REAL = (int, float, np.integer, np.floating)
 
 
 class SpacingTooFine(ValueError):
@@ -35,7 +35,7 @@ class SpacingTooFine(ValueError):
 def finite_real(name: str, v) -> float:
     """``v`` as a float if it is a finite real number (not a bool); ValueError naming
     ``name`` otherwise."""
-    if isinstance(v, bool) or not isinstance(v, REAL):
+    if not is_real(v):
         raise ValueError(f"{name} must be a real number; got {v!r}")
     if not math.isfinite(v):
         raise ValueError(f"{name} must be finite; got {v!r}")
@@ -45,7 +45,7 @@ def finite_real(name: str, v) -> float:
 def check_dim(dim) -> int:
     """``dim`` as an int if it is a whole number in :data:`DIMS` (not a bool);
     ValueError naming ``dim`` and the allowed values otherwise."""
-    if isinstance(dim, bool) or not isinstance(dim, (int, np.integer)) or int(dim) not in DIMS:
+    if not is_whole(dim) or int(dim) not in DIMS:
         raise ValueError(f"dim must be one of {', '.join(map(str, DIMS))}; got {dim!r}")
     return int(dim)
 

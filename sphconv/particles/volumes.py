@@ -14,18 +14,18 @@ Contract
 """
 from __future__ import annotations
 
-import math
 
 import numpy as np
 
-from sphconv.particles.spacing import REAL, finite_real
+from sphconv.particles.spacing import finite_real
 from sphconv.util import did_you_mean
+from sphconv.values import is_finite_real
 
 __all__ = ["check_volumes", "voronoi_volumes", "voronoi", "shepard_volumes"]
 
 
 def _positive(name, v) -> float:
-    if isinstance(v, bool) or not isinstance(v, REAL) or not (math.isfinite(v) and v > 0):
+    if not (is_finite_real(v) and v > 0):
         raise ValueError(f"{name} must be a positive finite number; got {v!r}")
     return float(v)
 
