@@ -1,6 +1,6 @@
 """Slow, obviously-correct twins of sphconv's numerical core, for the tests only.
 
-Written from the paper (/work/shared/paper/paper.md) and docs/conventions.md, not from
+Written from the paper and docs/conventions.md, not from
 sphconv/methods/: one particle at a time, plain Python / NumPy / mpmath, brute-force
 neighbours, ``r = x_i - x_j`` in physical units (no scaled offsets, no one-pass moment
 sums, no hand-written inverses).  Everything is generic over the number type, so the
@@ -336,7 +336,7 @@ def rk_value_and_gradient(P, X, nb, p, kname, kappa, drop_shift=False):
 
 
 def ig_gradient(P, i, nb, p, kname, kappa):
-    """The implicit gradient of order p (moving least squares, NOTES-nd.md) at particle i:
+    """The implicit gradient of order p (moving least squares, docs/conventions.md, 11.6) at particle i:
     fit f_j ~ sum_k a_k t_j^k with t_j = (x_j - x_i) / h, weighted by V_j W_ij, i.e.
     M a = sum_j V_j W_ij t_j^k f_j with M_kl = sum_j V_j W_ij t_j^(k+l); the gradient is
     a_1 / h.  Returns ``(grad, M)``."""

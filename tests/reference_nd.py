@@ -1,6 +1,6 @@
 """Slow, obviously-correct d-dimensional twins of sphconv's nD core, for the tests only.
 
-Written from /work/shared/paper/NOTES-nd.md, independently of sphconv: nothing here
+Written from the 2D/3D conventions (restated in docs/conventions.md, section 11), independently of sphconv: nothing here
 imports sphconv (not its kernels, methods or neighbours); the kernels' textbook formulas
 are written out below.  One particle at a time, brute-force neighbours, physical offsets,
 dense Gaussian elimination.  Every formula is generic over the number type, so the same
@@ -23,7 +23,7 @@ Contents
   gradient); ``rk_corrected_kernel`` (the values W~_j(X), for complex steps);
 * ``singular(method, x, vol, h, ...)``: whether each particle's system is singular in
   exact arithmetic (decided in mpmath);
-* ``error_classes(x, lo, hi, radius)``: interior / face / edge_corner (NOTES-nd, Errors);
+* ``error_classes(x, lo, hi, radius)``: interior / face / edge_corner (docs/conventions.md, 11.7);
 * ``monomials(p, d)``: the basis ordering used by rk_p and rk_p_ig.
 
 Number types: a quantity is mpmath (mpf / mpc) when computed with ``mp=True`` (40 digits,
@@ -44,7 +44,7 @@ DPS = 40
 KERNELS = ("cubic_spline", "quintic_spline", "wendland_c2", "wendland_c4", "wendland_c6",
            "gaussian")
 METHODS = ("sph", "sph_diff", "kgc", "cgck", "rk0", "rk1", "rk2", "rk3", "rk1_ig", "rk2_ig")
-# Degree of the polynomials whose gradients each method reproduces (NOTES-nd, Methods).
+# Degree of the polynomials whose gradients each method reproduces (docs/conventions.md, 11.6).
 DEGREE = {"sph": None, "sph_diff": 0, "kgc": 1, "cgck": 1, "rk0": 0, "rk1": 1, "rk2": 2,
           "rk3": 3, "rk1_ig": 1, "rk2_ig": 2}
 CLASSES = ("interior", "face", "edge_corner")
@@ -80,7 +80,7 @@ def _sqrt(z):
 
 # ----------------------------------------------------------------- kernel shapes
 #
-# Piecewise polynomials written as in NOTES-nd's table; each piece's derivative by hand
+# Piecewise polynomials written as in the kernel table of docs/conventions.md, 11.3; each piece's derivative by hand
 # (product rule for the Wendland functions).  Rational coefficients are written as
 # integer operations on q (35 * q * q / 12), so they are exact in mpmath.
 
@@ -144,7 +144,7 @@ _C2_1D = _wendland(3, lambda s: 1 + 3 * s, lambda s: 3 + 0 * s, "half")
 _C4_1D = _wendland(5, lambda s: 1 + 5 * s + 8 * s * s, lambda s: 5 + 16 * s, "half")
 _C6_1D = _wendland(7, lambda s: 1 + 7 * s + 19 * s * s + 21 * s ** 3,
                    lambda s: 7 + 38 * s + 63 * s * s, "half")
-# d >= 2 forms (NOTES-nd table), in q.
+# d >= 2 forms (the kernel table of docs/conventions.md, 11.3), in q.
 _C2_ND = _wendland(4, lambda q: 2 * q + 1, lambda q: 2 + 0 * q, "q")
 _C4_ND = _wendland(6, lambda q: 35 * q * q / 12 + 3 * q + 1, lambda q: 35 * q / 6 + 3, "q")
 _C6_ND = _wendland(8, lambda q: 4 * q ** 3 + 25 * q * q / 4 + 4 * q + 1,
@@ -179,7 +179,7 @@ def _gauss_sigma(d):
 
 
 def _table_sigma(one_d, two_d, three_d):
-    """sigma_d from the NOTES-nd table; entries are (numerator, denominator, has_pi)."""
+    """sigma_d from the kernel table of docs/conventions.md, 11.3; entries are (numerator, denominator, has_pi)."""
     def sigma_of(d):
         num, den, has_pi = (one_d, two_d, three_d)[d - 1]
         v = mpmath.mpf(num) / den
@@ -244,7 +244,7 @@ def kernel_dw(name, q, d):
 
 
 def sigma(name, d, exact=False):
-    """sigma_d (NOTES-nd table; the Gaussian's worked out in ``_gauss_sigma``): an mpf at
+    """sigma_d (the kernel table of docs/conventions.md, 11.3; the Gaussian's worked out in ``_gauss_sigma``): an mpf at
     the current mpmath precision if ``exact``, else the float nearest to it (computed at
     30 digits, then rounded once)."""
     _check_dim(d)
@@ -326,7 +326,7 @@ def neighbours(x, radius):
 
 
 def error_classes(x, lo, hi, radius):
-    """NOTES-nd class of each particle by where its support ball lies in the box
+    """The class of each particle (docs/conventions.md, 11.7) by where its support ball lies in the box
     [lo, hi] (scalars or one value per axis): a face is crossed when the particle's
     distance to it is strictly below ``radius`` (kappa h); 0 faces -> "interior", 1 ->
     "face", 2 or more -> "edge_corner".  Every box face counts, so in 1D a support wider
@@ -680,7 +680,7 @@ def _one_particle(method, P, i, nb, kern, drop_dm):
 
 def gradient(method, x, vol, f, h, kernel="cubic_spline", kappa=None, mp=False,
              raw=False, drop_dm=False):
-    """grad f at every particle by ``method``, slowly (NOTES-nd, Methods).
+    """grad f at every particle by ``method``, slowly (docs/conventions.md, 11.6).
 
     x (N, d) or (N,) (then d = 1), vol (N,), f (N,), (N, m) or a callable (see
     ``Particles``), h > 0.  Neighbours: ``neighbours(x, kappa' h)``.  Returns an (N, d)

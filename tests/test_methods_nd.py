@@ -57,7 +57,7 @@ def _reference(d, layout, eta, method, mp=False):
 
 def test_registry_nd_entries_match_the_notes():
     # The degree and the minimum neighbour count per dimension of every method the
-    # cells engine runs, against the reference's independent statement of NOTES-nd.
+    # cells engine runs, against the reference's independent statement of the conventions (docs/conventions.md, 11).
     for name in ND_METHODS:
         meth = METHODS[name]
         assert 1 in meth.dims and 2 in meth.dims and 3 in meth.dims, name
@@ -80,7 +80,7 @@ def test_registry_nd_entries_match_the_notes():
     for c in CASES for m in CORE])
 def test_agrees_with_the_reference_at_every_particle(method, case):
     # A non-polynomial field, every particle: the engine and the float64 reference of
-    # NOTES-nd agree within FACTOR x the round-off budget.  Where the reference meets an
+    # the conventions (docs/conventions.md, 11) agree within FACTOR x the round-off budget.  Where the reference meets an
     # exactly zero pivot or too few neighbours (NaN), the engine must have flagged the
     # particle; the engine may flag more (an exactly singular system that float64
     # elimination does not see: tests/test_methods_nd_flags.py compares those with the

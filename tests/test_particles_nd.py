@@ -1,5 +1,5 @@
 """Particles in a box in d = 2 and 3 (sphconv.make_particles(dim=d), sphconv/particles/box.py),
-against the module contract and ../shared/paper/NOTES-nd.md, "Particles"."""
+against the module contract and docs/conventions.md, 11.4."""
 from __future__ import annotations
 
 import hashlib
@@ -296,7 +296,7 @@ def test_uniform_volumes_are_the_lattice_volume(d):
             assert np.all(vol == want), (layout, params, volumes)
 
 
-# Brute force W_d (NOTES-nd.md, "Kernels"): sigma_d / h^d w(q); a kappa override
+# Brute force W_d (docs/conventions.md, 11.3): sigma_d / h^d w(q); a kappa override
 # stretches the shape, W = sigma_d s^d / h^d w(s q) with s = kappa / kappa_new.
 def _cubic(q):
     return np.where(q < 1, 1 - 1.5 * q**2 + 0.75 * q**3, np.where(q < 2, 0.25 * (2 - q)**3, 0.0))
@@ -320,7 +320,7 @@ SHAPES = {"cubic_spline": (_cubic, 2.0, {1: 2 / 3, 2: 10 / (7 * PI), 3: 1 / PI})
 
 
 def brute_kernel_sums(x, h, kernel="cubic_spline", kappa=None):
-    """sum_j W_ij over every pair, O(N^2), straight from NOTES-nd.md."""
+    """sum_j W_ij over every pair, O(N^2), straight from docs/conventions.md, 11.3."""
     x = np.asarray(x, dtype=np.float64)
     pts = x[:, None] if x.ndim == 1 else x
     d = pts.shape[1]

@@ -1,6 +1,6 @@
 """The stress layouts in 2D and 3D (ball, stretched, pinched: sphconv/particles/box.py and
 sphconv/particles/stress.py) and the error classes of every layout (``classify``),
-against their docstrings and NOTES-nd.md, "Errors"."""
+against their docstrings and docs/conventions.md, 11.7."""
 from __future__ import annotations
 
 import itertools

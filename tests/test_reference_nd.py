@@ -10,7 +10,7 @@ the rk methods are rotation invariant, and the singular detector finds the singu
 systems.
 
 Point sets are built here (not by sphconv.make_particles), all in the unit box:
-``nodes`` (n + 1 per axis), ``hexagonal`` (NOTES-nd's hex rule), ``jittered`` (face
+``nodes`` (n + 1 per axis), ``hexagonal`` (the hex rule of docs/conventions.md, 11.4), ``jittered`` (face
 particles moved only along their faces) and ``random``.
 
 Tolerances:
@@ -52,7 +52,7 @@ def nodes(n, d, spacing=None):
 
 
 def hexagonal(n):
-    """NOTES-nd hex rows y_j = j dy, dy = dx sqrt(3)/2; even rows x = i dx (i = 0..n),
+    """Hex rows (docs/conventions.md, 11.4) y_j = j dy, dy = dx sqrt(3)/2; even rows x = i dx (i = 0..n),
     odd rows shifted by dx/2 with n particles; V = dx dy."""
     dx = 1.0 / n
     dy = dx * math.sqrt(3.0) / 2.0
@@ -198,7 +198,7 @@ def test_kernel_integrates_to_one(name, d):
 
 
 def test_sigma_table_values():
-    # NOTES-nd's table, spelled out as decimals computed independently here, so a typo in
+    # the kernel table of docs/conventions.md, 11.3, spelled out as decimals computed independently here, so a typo in
     # either the table transcription or _table_sigma shows.
     pi = math.pi
     expect = {("cubic_spline", 2): 10 / (7 * pi), ("cubic_spline", 3): 1 / pi,

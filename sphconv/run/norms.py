@@ -9,7 +9,7 @@ positions, and returns the error and class columns of the cases table
 (``sphconv.results.schema``): ``rmse``, ``rmse_finite``, ``rmse_interior``, ``rmse_face``,
 ``rmse_edge_corner``, ``max_error``, ``l1`` and the counts and the place of the largest
 error.  The error of a particle is ``|e_i|``, the Euclidean norm of its vector error
-(NOTES-nd.md, "Errors"); in 1D the absolute value, so every 1D number is what sphconv
+(docs/conventions.md, 11.7); in 1D the absolute value, so every 1D number is what sphconv
 computed before 2D and 3D existed, bit for bit (tests/test_study_nd.py).
 
 ``roundoff_floor(prepared, f, h, cond)`` estimates the round-off level of the error.

@@ -319,7 +319,7 @@ def evaluate_case(case: Case, prepared, f, exact, timing: Timing, x=None, classe
 def particle_classes(case: Case, x, radius: float) -> np.ndarray:
     """Each particle's class (0 interior, 1 face, 2 edge_corner): the faces of the
     case's domain its support ball of ``radius`` crosses, as the layout's
-    ``classify`` counts them (NOTES-nd.md, "Errors")."""
+    ``classify`` counts them (docs/conventions.md, 11.7)."""
     lo, hi = case.lo_hi
     return np.asarray(case.layout_entry.classify(x, lo, hi, radius), dtype=np.int8)
 
