@@ -353,7 +353,7 @@ def _gather_call(p, log):
         tabs = rk_tables(p.dim, 0)
 
         def run():
-            kernel_sum_nd(p.x, p.volume, f0, p.h, p.kernel.sid, p.qscale, p.norm, p.radius,
+            kernel_sum_nd(p.x, p.volume, f0, p.h, p.kernel.index, p.qscale, p.norm, p.radius,
                           cl.start, cl.shape, 0, tabs, math.inf, cl.order, grad3, out, flag)
 
         call = core.with_threads(1, run)
@@ -381,7 +381,7 @@ def suite_rates(cfg, log) -> list[dict]:
 def suite_build(cfg, log) -> list[dict]:
     """``nd_build``: the cell list's build (and the whole prepare) per particle."""
     import sphconv.api.core as api
-    from sphconv.kernels.shapes import get_kernel
+    from sphconv.kernels import get_kernel
     from sphconv.neighbours.cells import CellList
 
     kappa = get_kernel(KERNEL).kappa

@@ -7,7 +7,7 @@ The gather of ``sphconv.methods.cells.engine`` (``gather``), rebuilt stage by st
 same jitted pieces on the nodes lattice of [0, 1]^d, one thread, process CPU time (best
 of 3 after a warm-up): (1) the candidate scan of the stencil runs with the r^2
 pre-filter and the exact sqrt test; (2) plus the batched shape evaluation through the
-kernel's address (``kernels_nd.shape_eval``); (3) plus the scaled values (V W, h V grad
+kernel's address (``sphconv.kernels.shape_eval``); (3) plus the scaled values (V W, h V grad
 W, s).  The difference between consecutive stages is that stage's cost.  A profiler
 cannot name jitted frames here (perf sees anonymous addresses), hence the stages.
 """
@@ -22,7 +22,7 @@ import numpy as np
 from numba import int64, njit, uint64
 
 from sphconv.api.core import prepare
-from sphconv.kernels.dims import shape_eval
+from sphconv.kernels.index import shape_eval
 from sphconv.neighbours.cells import stencil_runs
 
 
@@ -93,7 +93,7 @@ def main(argv) -> None:
     prep = prepare(x, np.full(len(x), dx ** d), eta * dx)
     cl = prep.neighbours
     pairs = cl.n_pairs
-    args = (cl.x, prep.volume, prep.h, prep.kernel.sid, prep.qscale, prep.norm, prep.radius,
+    args = (cl.x, prep.volume, prep.h, prep.kernel.index, prep.qscale, prep.norm, prep.radius,
             cl.start, cl.shape)
     names = {1: "candidate scan + exact test", 2: "+ shape evaluation", 3: "+ scaled values"}
     print(f"d={d} N={len(x)} eta={eta}: {pairs / len(x):.1f} pairs and "

@@ -8,7 +8,7 @@
 method's first call on a 1000-particle case (jitting or loading from the cache in
 NUMBA_CACHE_DIR), wall clock and this process's CPU time (``*_cpu_s``: what other work
 on the machine does not inflate), and reports the cache hits and misses of the routine
-and of the kernel's pair table (``kernels._kernel_table``, compiled apart from the
+and of the kernel's pair table (``sphconv.kernels.index.kernel_code``, compiled apart from the
 routines), so that a second run with the same directory shows whether anything was
 recompiled.
 
@@ -59,15 +59,15 @@ def _since(start) -> tuple[float, float]:
 
 
 def _cache_counts(meth) -> dict:
-    from sphconv.kernels.shapes import _kernel_table
+    from sphconv.kernels.index import kernel_code
 
     def total(disp, what):
         return int(sum(getattr(disp.stats, what).values()))
 
     return {"cache_hits": total(meth.routine, "cache_hits"),
             "cache_misses": total(meth.routine, "cache_misses"),
-            "table_cache_hits": total(_kernel_table, "cache_hits"),
-            "table_cache_misses": total(_kernel_table, "cache_misses")}
+            "table_cache_hits": total(kernel_code, "cache_hits"),
+            "table_cache_misses": total(kernel_code, "cache_misses")}
 
 
 def compile_times(method: str) -> dict:

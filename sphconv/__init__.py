@@ -7,7 +7,7 @@ any method or field on them), ``GradientResult``, ``make_particles``, and the re
 docs/conventions.md.
 """
 from sphconv.api.core import DEFAULT_COND_LIMIT, GradientResult, Prepared, gradient, prepare, run_prepared
-from sphconv.kernels.shapes import KERNELS, get_kernel
+from sphconv.kernels import KERNELS, get_kernel
 from sphconv.methods import METHODS, get_method
 from sphconv.neighbours import windows
 from sphconv.particles.line import LAYOUTS, make_particles

@@ -15,7 +15,7 @@
 callers (``inline="always"``): needed where a helper takes another jitted function as an
 argument (the accumulator of a sweep), so the caller can still be cached.
 ``wrappers=False`` compiles no Python entry point, for a function only jitted code calls
-(through its address: ``kernels._kernel_table``).
+(through its address: ``sphconv.kernels.index.kernel_code``).
 
 The rest of this module is how jitted code calls a function through its machine
 address (``address_of``, ``call_native``, and ``native_call`` for intrinsics): what
@@ -174,7 +174,7 @@ class _AddressModel(models.PrimitiveModel):
 
 @unbox(NativeFunction)
 def _unbox_address(typ, obj, c):
-    """A Python object whose ``_numba_type_`` is a ``NativeFunction`` (``kernels.
+    """A Python object whose ``_numba_type_`` is a ``NativeFunction`` (``sphconv.kernels.
     KernelIndex``) passes its ``address`` attribute; an exception there is raised."""
     value = cgutils.alloca_once_value(c.builder, c.context.get_constant(types.int64, 0))
     addr = c.pyapi.object_getattr_string(obj, "address")

@@ -15,7 +15,7 @@ Contents
   gradient with respect to the first argument's position (zero at r = 0).  A kappa
   override stretches the shape so its support is ``kappa' h`` and it still integrates to
   one in d dimensions: ``W(r, h; kappa') = sigma s^d / h^d w(s |r| / h)``,
-  ``s = kappa / kappa'`` (in 1D this is sphconv.kernels.shapes.Kernel.scaled's ``sigma * s``);
+  ``s = kappa / kappa'`` (in 1D this is sphconv.kernels.Kernel.scaled's ``sigma * s``);
 * ``neighbours``: all j with sqrt(sum_k (x_ik - x_jk)^2) < kappa h (strict, in float64,
   squares summed in axis order), self included;
 * ``gradient(method, x, vol, f, h, ...)`` for sph, sph_diff, kgc, cgck, rk0..rk3 (full

@@ -80,7 +80,7 @@ def test_python_dash_m_runs_the_cli():
 
 
 def test_list_json_has_every_registry_with_its_fields():
-    from sphconv.kernels.shapes import KERNELS
+    from sphconv.kernels import KERNELS
     from sphconv.methods import METHODS
 
     r = _invoke("list", "--json")

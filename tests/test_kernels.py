@@ -1,4 +1,4 @@
-"""Smoothing kernels (sphconv.kernels.shapes): normalisation, derivative, support, continuity.
+"""Smoothing kernels (sphconv.kernels) in 1D: normalisation, derivative, support, continuity.
 
 Every entry of sphconv.KERNELS is checked; a kernel added to the registry without an
 entry in tests/reference.py (its textbook formula, breakpoints and support) makes
@@ -13,7 +13,8 @@ import pytest
 
 import reference as ref
 import sphconv
-from sphconv.kernels.shapes import pair_table
+from sphconv.kernels.index import pair_table
+from sphconv.kernels.shapes import SHAPES
 
 EPS = np.finfo(np.float64).eps
 NAMES = list(sphconv.KERNELS)
@@ -71,7 +72,7 @@ def test_pair_table_evaluates_this_kernel(name, stretch):
     h = 0.3
     x = np.sort(np.random.default_rng(1).uniform(0.0, 5.0 * kern.kappa * h / qscale, 40))
     c0, c1, kmax = 3, 30, 9
-    S, Wt, Dt = _table(kern.kid, x, h, qscale, c0, c1, kmax, True)
+    S, Wt, Dt = _table(kern.index, x, h, qscale, c0, c1, kmax, True)
     ncol = c1 - c0
     n_support = 0
     for k in range(kmax + 1):
@@ -83,7 +84,7 @@ def test_pair_table_evaluates_this_kernel(name, stretch):
             n_support += q < kern.kappa
     assert 0 < n_support < (kmax + 1) * ncol  # inside and outside the support both seen
     # with_w=False fills S and Dt the same and leaves Wt alone.
-    S2, Wt2, Dt2 = _table(kern.kid, x, h, qscale, c0, c1, kmax, False)
+    S2, Wt2, Dt2 = _table(kern.index, x, h, qscale, c0, c1, kmax, False)
     assert np.array_equal(S2, S) and np.array_equal(Dt2, Dt) and np.all(Wt2 == -7.0)
 
 
@@ -92,7 +93,7 @@ def test_pair_table_stops_at_the_last_particle():
     # sentinel), and row 0 is each particle with itself: s = +0, w(0), dw(0).
     kern = sphconv.KERNELS["cubic_spline"]
     x = np.linspace(0.0, 1.0, 8)
-    S, Wt, Dt = _table(kern.kid, x, 0.2, 1.0, 4, 8, 3, True)
+    S, Wt, Dt = _table(kern.index, x, 0.2, 1.0, 4, 8, 3, True)
     ncol = 4
     assert np.all(S[:ncol] == 0.0) and not np.any(np.signbit(S[:ncol]))
     assert np.all(Wt[:ncol] == kern.w(0.0)) and np.all(Dt[:ncol] == kern.dw(0.0))
@@ -103,16 +104,17 @@ def test_pair_table_stops_at_the_last_particle():
 
 
 def test_unknown_kernel_index_raises():
-    # One past the registry (and a negative index) must raise, not fall back to some
-    # kernel's values, in the dispatch of pair_table.
+    # One past the table of shapes (every kernel index, all dimensions) and a negative
+    # index must raise, not fall back to some kernel's values, in the dispatch of
+    # pair_table.
     x = np.linspace(0.0, 1.0, 5)
-    for kid in (len(sphconv.KERNELS), -1):
+    for kid in (len(SHAPES), -1):
         with pytest.raises(ValueError, match="unknown kernel index"):
             _table(kid, x, 0.5, 1.0, 0, 5, 2, True)
 
 
 def test_registry_indices_are_positions():
-    assert [k.kid for k in sphconv.KERNELS.values()] == list(range(len(sphconv.KERNELS)))
+    assert [k.index for k in sphconv.KERNELS.values()] == list(range(len(sphconv.KERNELS)))
 
 
 @pytest.mark.parametrize("name", NAMES)

@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 import reference_nd as R
-from sphconv.kernels.shapes import KERNELS, get_kernel
+from sphconv.kernels import KERNELS, get_kernel
 
 EPS = np.finfo(np.float64).eps
 DIMS = (1, 2, 3)
@@ -226,7 +226,7 @@ def test_for_dim_1_is_the_1d_kernel(name):
     assert k1.dim == 1 and base.dim == 1
     assert k1.w is base.w and k1.dw is base.dw
     assert k1.sigma == base.sigma and k1.kappa == base.kappa and k1.name == base.name
-    assert k1.kid == base.kid
+    assert k1.index == base.index
     for r in (-0.41, -0.05, 0.0, 0.13, 0.52, 0.9):
         for kappa in (None, 2.7):
             assert k1.value_nd([r], 0.3, kappa) == pytest.approx(base.value(r, 0.3, kappa),

@@ -48,7 +48,7 @@ from numpy.typing import ArrayLike
 from sphconv.api.checks import first_nonfinite, flag_overflow, flag_overflow_rows, scan_particles
 from sphconv.compilenote import first_call, is_warm
 from sphconv.api.nd import PreparedND, bind_nd, prepare_nd, take_rows
-from sphconv.kernels.shapes import Kernel, get_kernel
+from sphconv.kernels import Kernel, get_kernel
 from sphconv.methods import Method, get_method
 from sphconv.methods.cells.rk import rk_tables
 from sphconv.neighbours import windows_and_pairs
@@ -353,7 +353,7 @@ def evaluate_into(prepared: Prepared, method: Method, f: np.ndarray, cond_limit:
 
 def _run(prepared, routine, order, f, cond_limit, out):
     w = prepared.neighbours
-    routine(prepared.x, prepared.volume, f, prepared.h, prepared.kernel.kid, prepared.qscale,
+    routine(prepared.x, prepared.volume, f, prepared.h, prepared.kernel.index, prepared.qscale,
             prepared.norm, w.lo, w.hi, order, float(cond_limit), out.grad, out.cond, out.flag)
     flag_overflow(out.grad, out.flag)  # what no flag explains yet: an overflowed sum
 
@@ -364,7 +364,7 @@ def _run_nd(prepared, routine, order, f, cond_limit, out):
     grad3, fs = out.work
     cl = prepared.neighbours
     take_rows(f, cl.order, fs)
-    routine(prepared.x, prepared.volume, fs, prepared.h, prepared.kernel.sid, prepared.qscale,
+    routine(prepared.x, prepared.volume, fs, prepared.h, prepared.kernel.index, prepared.qscale,
             prepared.norm, prepared.radius, cl.start, cl.shape, order,
             rk_tables(prepared.dim, order), float(cond_limit), cl.order, grad3, out.cond,
             out.flag)

@@ -31,7 +31,7 @@ import numpy as np
 
 from sphconv._jit import jit
 from sphconv.api.checks import first_nonfinite
-from sphconv.kernels.shapes import Kernel, get_kernel
+from sphconv.kernels import Kernel, get_kernel
 from sphconv.neighbours.cells import CellList
 
 __all__ = ["PreparedND", "prepare_nd", "bind_nd", "kernel_sums", "MAX_COORD"]
@@ -238,7 +238,7 @@ def kernel_sums(x, h, kernel="cubic_spline", kappa=None) -> np.ndarray:
     prep = prepare_nd(arr, np.ones(arr.shape[0]), h, kernel, kappa, shape_1d=arr.ndim == 1)
     grad3, _, out, flag = prep.new_buffers(None)
     cl = prep.neighbours
-    kernel_sum_nd(prep.x, prep.volume, np.zeros((prep.n, 1)), prep.h, prep.kernel.sid,
+    kernel_sum_nd(prep.x, prep.volume, np.zeros((prep.n, 1)), prep.h, prep.kernel.index,
                   prep.qscale, prep.norm, prep.radius, cl.start, cl.shape, 0,
                   rk_tables(prep.dim, 0), math.inf, cl.order, grad3, out, flag)
     return out

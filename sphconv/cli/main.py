@@ -248,7 +248,7 @@ _JSON_HELP = "Print one JSON document on stdout instead of the text (shape: see 
 def _registry() -> dict:
     """What ``sphconv list`` shows, as data (the shape in its help)."""
     from sphconv.fields.registry import FIELDS
-    from sphconv.kernels.shapes import KERNELS
+    from sphconv.kernels import KERNELS
     from sphconv.methods import METHODS
     from sphconv.particles.line import LAYOUTS
     from sphconv.particles.box import LAYOUTS_ND

@@ -44,7 +44,7 @@ from sphconv.plots.figures import MAP_KINDS, near
 from sphconv.config import scene_dims as setting_dim
 from sphconv.config import scene as setting
 from sphconv.fields.registry import FieldSpec
-from sphconv.kernels.shapes import KERNELS
+from sphconv.kernels import KERNELS
 from sphconv.limits import (MAX_BUDGET_S, MAX_REPEATS, MAX_RETRIES, MAX_ROWS, MAX_STUDY_BYTES,
                      MAX_WORKERS)
 from sphconv.particles.file_scenes import file_layout

@@ -13,7 +13,7 @@ import re
 
 from sphconv.fields.registry import FIELDS, check_field_param, check_label, make_field
 from sphconv.plots.figures import validate_figures
-from sphconv.kernels.shapes import KERNELS
+from sphconv.kernels import KERNELS
 from sphconv.errors import ConfigError
 from sphconv.limits import MAX_SEED
 from sphconv.methods import METHODS

@@ -394,7 +394,7 @@ def check_volumes(volumes, dim: int, default: str, h=None, kernel="cubic_spline"
     _positive("h", h)
     if kappa is not None:
         _positive("kappa", kappa)
-    from sphconv.kernels.shapes import get_kernel
+    from sphconv.kernels import get_kernel
     get_kernel(kernel)
     return volumes
 

@@ -29,7 +29,7 @@ back to the caller's order):
 * ``x`` float64 (n, d), ``vol`` float64 (n,) > 0, ``f`` float64 (n, m) (m fields, one
   column each; m = 1 for a single field), all finite; ``h`` > 0; ``dim`` = d in the
   method's ``dims``; ``n``; ``m``; ``radius`` = kappa h, the support radius;
-  ``kernel`` (a ``sphconv.kernels.shapes.Kernel`` of dimension d); ``cond_limit`` > 0.
+  ``kernel`` (a ``sphconv.kernels.Kernel`` viewed in dimension d); ``cond_limit`` > 0.
 * ``pairs``: a ``sphconv.plugin.pairs.Pairs``, built on first access (in the timed
   call): for each particle its neighbours within the support (self included), the scaled
   offsets ``s = (x_i - x_j) / h``, ``w = V_j W_ij`` and ``gw = h V_j grad_i W_ij``.

@@ -125,7 +125,7 @@ def build_pairs(prepared) -> Pairs:
     gw = np.empty((p, d))
     if n:
         short = np.zeros(n, dtype=np.int8)
-        _fill(prepared.x, prepared.volume, prepared.h, prepared.kernel.sid, prepared.qscale,
+        _fill(prepared.x, prepared.volume, prepared.h, prepared.kernel.index, prepared.qscale,
               prepared.norm, prepared.radius, cl.start, cl.shape, start, j, s, w, gw, short)
         if short.any():  # the cell list's count and the gather's rule must agree
             i = int(np.argmax(short))

@@ -105,7 +105,7 @@ def _gradient_integral(kernel_name: str, dim: int) -> float:
     every machine for the polynomial kernels (the row's ``roundoff_floor`` is compared
     bit for bit); the Gaussian's ``w'`` calls the C library's ``exp``, as its gradients
     do (sphconv.results.machine records the library)."""
-    from sphconv.kernels.shapes import get_kernel
+    from sphconv.kernels import get_kernel
 
     k = get_kernel(kernel_name).for_dim(dim)
     n = 4096

@@ -30,7 +30,7 @@ def _name_choices() -> dict:
     plugins' and the file layout (a user's ``"module:function"`` passes :func:`_value`
     by its form)."""
     from sphconv.fields.registry import FIELDS
-    from sphconv.kernels.shapes import KERNELS
+    from sphconv.kernels import KERNELS
     from sphconv.methods import METHODS
     from sphconv.particles.files import FILE_LAYOUT
     from sphconv.particles.line import LAYOUTS

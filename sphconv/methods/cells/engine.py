@@ -16,8 +16,8 @@ order and each run in increasing j, and fills, for the ``cnt`` neighbours t < cn
                        (0 at s = 0)
 
 with ``cap`` the scratch length (at least the chunk's largest stencil).  The kernel's
-shape is evaluated for all neighbours of a particle in one call (``kernels_nd.
-shape_eval``, through the shape's address).  A method then sums over t in increasing
+shape is evaluated for all neighbours of a particle in one call (``sphconv.kernels.
+shape_eval``, through the kernel index's address).  A method then sums over t in increasing
 order and writes particle i's results at ``perm[i]`` (the caller's original order), so
 every result is a fixed sequence of IEEE operations on the particle's neighbours,
 whatever the thread count or the chunking (fastmath off).
@@ -38,7 +38,7 @@ import numpy as np
 from numba import int64, prange, uint64
 
 from sphconv._jit import address_of, call_native, jit
-from sphconv.kernels.dims import shape_eval
+from sphconv.kernels.index import shape_eval
 from sphconv.neighbours.cells import stencil_runs
 
 __all__ = ["CELL_CHUNK", "run_cells", "sweep_cells", "gather", "chunk_scratch", "chunk_bounds"]

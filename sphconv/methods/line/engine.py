@@ -41,7 +41,7 @@ import numpy as np
 from numba import int64, prange, uint64
 
 from sphconv._jit import address_of, call_native, jit
-from sphconv.kernels.shapes import pair_table
+from sphconv.kernels.index import pair_table
 from sphconv.statuses import FLAG_FEW, FLAG_ILLCOND, FLAG_SINGULAR
 
 _CHUNK = 256
