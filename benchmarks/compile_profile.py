@@ -86,7 +86,7 @@ def profile(method: str, kernel: str = "cubic_spline") -> dict:
     from numba.core import event
 
     import sphconv
-    from sphconv.api.core import evaluate_into
+    from sphconv.api import evaluate_into
     from sphconv.methods import METHODS
 
     x, vol = sphconv.make_particles("cells", 0.0, 1.0, 1e-3)

@@ -6,7 +6,7 @@ Everything here returns plain dicts (one per table row); ``run.py`` orchestrates
 * a *case* is ``(method, kernel, layout, eta, n)``: ``n`` particles of the layout on
   [0, 1] with ``dx = 1 / n`` (cells: exactly n particles), ``h = eta dx``, field
   ``f = sin(2 pi x) + x^3``;
-* the timed call is the jitted gradient routine alone (``sphconv.api.core.evaluate_into`` on
+* the timed call is the jitted gradient routine alone (``sphconv.api.evaluate_into`` on
   a ``Prepared`` built once by ``sphconv.prepare``), outputs preallocated;
 * ``n_pairs = sum(hi - lo)``: ordered (i, j) pairs evaluated, the particle itself
   included;
@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from sphconv.results import machine
-from sphconv.api.core import GradientResult, Prepared, evaluate_into
+from sphconv.api import GradientResult, Prepared, evaluate_into
 
 ROOT = Path(__file__).resolve().parents[1]
 

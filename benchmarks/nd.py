@@ -24,7 +24,7 @@ included (``CellList.n_pairs``); ``n_candidates`` the pairs the 3^d stencil scan
 
 Suites (one tidy row per measurement, in the same table as the 1D suites):
 
-* ``nd_rates``: every method, d, eta and N: the bound call of ``sphconv.api.core.bind``
+* ``nd_rates``: every method, d, eta and N: the bound call of ``sphconv.api.bind``
   (the routine plus the copy of f into cell order) forced to one thread
   (``call.threads = 1``), timed by ``core.measure`` (first call apart, calibrated
   loops of >= 10 ms, median of interleaved repeats, min/max/quartiles kept); all
@@ -36,7 +36,7 @@ Suites (one tidy row per measurement, in the same table as the 1D suites):
   (per candidate, per pair, per particle), ``gflops_per_s`` and the fractions of the
   peak of ``machine_peak``.
 * ``nd_build``: ``CellList.build(x, 2 eta dx)`` on the lattice in its input order (and
-  shuffled, ``build_shuffled``, and the whole ``sphconv.api.core.prepare``), one thread,
+  shuffled, ``build_shuffled``, and the whole ``sphconv.api.prepare``), one thread,
   calibrated and interleaved; ``ns_per_particle``.
 * ``nd_memory``: in a fresh interpreter (``python -m benchmarks.nd memory``): peak RSS
   (VmHWM, reset through /proc/self/clear_refs) above the baseline of an interpreter that
@@ -295,7 +295,7 @@ def _n_threads() -> int:
 def _rates_case(cfg, d, eta, side, top, log, peak) -> list[dict]:
     """Every method on one (d, eta, N) case, one thread (and 2 threads if ``top``),
     interleaved."""
-    import sphconv.api.core as api
+    import sphconv.api as api
 
     x, vol = lattice(d, side)
     f = field(x)
@@ -380,7 +380,7 @@ def suite_rates(cfg, log) -> list[dict]:
 
 def suite_build(cfg, log) -> list[dict]:
     """``nd_build``: the cell list's build (and the whole prepare) per particle."""
-    import sphconv.api.core as api
+    import sphconv.api as api
     from sphconv.kernels import get_kernel
     from sphconv.neighbours.cells import CellList
 
@@ -575,7 +575,7 @@ def memory_worker(method: str, d: int, side: int, eta: float) -> dict:
     the evaluation alone (module docstring)."""
     import gc
 
-    import sphconv.api.core as api
+    import sphconv.api as api
     from sphconv.methods import METHODS
 
     x, vol = lattice(d, 4)
@@ -616,7 +616,7 @@ def compile_worker(method: str, d: int) -> dict:
     """Import, first prepare (the cell list's compile) and first evaluation of
     ``method`` in d dimensions, in this (fresh) interpreter."""
     c0 = time.process_time()
-    import sphconv.api.core as api
+    import sphconv.api as api
     from sphconv.methods import METHODS
 
     imp = time.perf_counter() - _T0  # benchmarks.nd's imports, sphconv's among them

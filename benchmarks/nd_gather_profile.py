@@ -21,7 +21,7 @@ import numba
 import numpy as np
 from numba import int64, njit, uint64
 
-from sphconv.api.core import prepare
+from sphconv.api import prepare
 from sphconv.kernels.index import shape_eval
 from sphconv.neighbours.cells import stencil_runs
 

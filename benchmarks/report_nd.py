@@ -194,7 +194,7 @@ def markdown(df) -> str:
              "", f"Measured {first.get('started_utc', '?')} ({mode} mode), commit "
              f"{first.get('git_commit', '?')}, load average {load:.2f} at start.  Nodes "
              "lattice on [0, 1]^d, cubic spline (support 2h), h = eta dx; the bound call of "
-             "`sphconv.api.core.bind` (routine + copy of f into cell order), median of calibrated "
+             "`sphconv.api.bind` (routine + copy of f into cell order), median of calibrated "
              "interleaved repeats after a warm-up; n_pairs exact (self included).", ""]
     if mode != "full":
         lines += [f"**{mode} mode: sizes are far below the targets'; a smoke test, not a "
@@ -343,7 +343,7 @@ def _slopes_table(df) -> list[str]:
     if len(b):
         out += ["", "### Cell-list build (suite `nd_build`)", "",
                 "ns per particle of `CellList.build` (lattice in its input order, and shuffled) "
-                "and of the whole `sphconv.api.core.prepare` (validation, build, volumes in cell "
+                "and of the whole `sphconv.api.prepare` (validation, build, volumes in cell "
                 "order), one thread.", "",
                 "| d | eta | N | cells | build [ns/particle] | build, shuffled input | prepare |",
                 "|---|---|---|---|---|---|---|"]

@@ -83,7 +83,7 @@ def tables(df) -> list[str]:
     ov = df[df.suite == "api_overhead"]
     if len(ov):
         out += ["", "## The API's own overhead (suite `api_overhead`)", "",
-                "Median time against the bound routine (`sphconv.api.core.bind`'s call: the "
+                "Median time against the bound routine (`sphconv.api.bind`'s call: the "
                 "routine with outputs preallocated), at the default thread count.", "",
                 "| method | eta | N | routine | gradient | run_prepared | run_prepared(out=) |",
                 "|---|---|---|---|---|---|---|"]

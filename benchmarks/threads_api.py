@@ -3,7 +3,7 @@ thread count, and the API's own overhead.
 
 * ``crossover``: every method at eta = 3, N from ``cfg["crossover_n"]``, timed three
   ways in interleaved samples: the routine forced to one thread, forced to all threads,
-  and as sphconv runs it (``auto``: ``sphconv.api.core.BoundCall``, serial below
+  and as sphconv runs it (``auto``: ``sphconv.api.BoundCall``, serial below
   ``sphconv.threads.PARALLEL_MIN_S``).  Where "all threads" first beats "1 thread" is
   the measured crossover.
 * ``paper_threads``: every case of configs/paper.toml (method, eta, dx), timed as a
@@ -42,7 +42,7 @@ def suite_crossover(cfg, log) -> list[dict]:
         meth = METHODS[method]
         for n in cfg["crossover_n"]:
             c = core.make_case("cells", 3.0, n)
-            bound, _ = sphconv.api.core.bind(method, c.prepared, c.f, out=c.out)
+            bound, _ = sphconv.api.bind(method, c.prepared, c.f, out=c.out)
             fns = {"1 thread": core.with_threads(1, lambda: core.call(meth, c)),
                    "all threads": core.with_threads(tmax, lambda: core.call(meth, c)),
                    "auto": bound}
@@ -81,7 +81,7 @@ def suite_paper_threads(cfg, log) -> list[dict]:
         f, _ = case.field()(prep.x)
         c = core.BenchCase(prep, f, prep.new_result(), case.layout, case.eta, case.kernel)
         meth = METHODS[case.method]
-        bound, _ = sphconv.api.core.bind(case.method, prep, f, case.cond_limit, out=c.out)
+        bound, _ = sphconv.api.bind(case.method, prep, f, case.cond_limit, out=c.out)
         fns = {"1 thread": core.with_threads(1, lambda: core.call(meth, c, case.cond_limit)),
                "auto": bound}
         res = core.measure(fns, cfg["min_repeats"], cfg["paper_budget_s"], cfg["quiet"], log,
@@ -109,7 +109,7 @@ def suite_api_overhead(cfg, log) -> list[dict]:
             p = c.prepared
             x, vol, h = p.x.copy(), p.volume.copy(), p.h
             for method in cfg["methods"]:
-                bound, res_out = sphconv.api.core.bind(method, p, c.f, out=c.out)
+                bound, res_out = sphconv.api.bind(method, p, c.f, out=c.out)
                 fns = {
                     "routine": bound,
                     "gradient": lambda m=method: sphconv.gradient(m, x, vol, c.f, h),

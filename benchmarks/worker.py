@@ -75,7 +75,7 @@ def compile_times(method: str) -> dict:
     import numpy as np
 
     import sphconv
-    from sphconv.api.core import evaluate_into
+    from sphconv.api import evaluate_into
     from sphconv.methods import METHODS
 
     imp = _since(t0)
@@ -112,7 +112,7 @@ def memory(method: str, n: int, eta: float) -> dict:
     import numpy as np
 
     import sphconv
-    from sphconv.api.core import evaluate_into
+    from sphconv.api import evaluate_into
     from sphconv.methods import METHODS
 
     from .core import field

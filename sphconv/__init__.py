@@ -6,9 +6,10 @@ any method or field on them), ``GradientResult``, ``make_particles``, and the re
 ``KERNELS``, ``METHODS``, ``LAYOUTS`` with their lookups.  Conventions and formulas:
 docs/conventions.md.
 """
-from sphconv.api.core import DEFAULT_COND_LIMIT, GradientResult, Prepared, gradient, prepare, run_prepared
+from sphconv.api import DEFAULT_COND_LIMIT, GradientResult, Prepared, gradient, prepare, run_prepared
 from sphconv.kernels import KERNELS, get_kernel
-from sphconv.methods import METHODS, get_method
+from sphconv.methods import METHODS
+from sphconv.plugin.run import get_method
 from sphconv.neighbours import windows
 from sphconv.particles.line import LAYOUTS, make_particles
 from sphconv.particles.box import LAYOUTS_ND

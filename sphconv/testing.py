@@ -180,7 +180,7 @@ def _flag_problems(res, need, cond_limit) -> list:
 
 
 def _reproduction(name, meth, d, layout, seed):
-    from sphconv.api.core import DEFAULT_COND_LIMIT, gradient
+    from sphconv.api import DEFAULT_COND_LIMIT, gradient
 
     dx = _spacing(meth, d)
     x, xin, vol = _particles(layout, d, dx)
@@ -228,7 +228,7 @@ def _reproduction(name, meth, d, layout, seed):
 
 
 def _shapes(name, meth, d):
-    from sphconv.api.core import gradient
+    from sphconv.api import gradient
 
     dx = _spacing(meth, d)
     x, xin, vol = _particles("nodes", d, dx)
@@ -272,7 +272,7 @@ def _shapes(name, meth, d):
 
 
 def _starved(name, meth, d):
-    from sphconv.api.core import DEFAULT_COND_LIMIT, gradient
+    from sphconv.api import DEFAULT_COND_LIMIT, gradient
     from sphconv.statuses import FLAG_NAMES
 
     dx = _spacing(meth, d)
@@ -301,7 +301,7 @@ def _starved(name, meth, d):
 def _determinism(name, meth, d):
     import numba
 
-    from sphconv.api.core import bind, evaluate_into, prepare
+    from sphconv.api import bind, evaluate_into, prepare
     from sphconv.threads import limit_threads
 
     if numba.get_num_threads() < 2:
@@ -334,7 +334,7 @@ def _determinism(name, meth, d):
 
 def _raw(meth, d):
     """A user's method called directly: flags in range, NaN where it flags."""
-    from sphconv.api.core import prepare
+    from sphconv.api import prepare
     from sphconv.plugin.contract import Context, read_only
 
     dx = _spacing(meth, d)
@@ -368,7 +368,7 @@ def check_method(name: str, dims: tuple | None = None, seed: int = 0) -> Report:
     """Check ``name`` (a built-in method, a spec or a plugin name) against the contract
     in each of its dimensions (or ``dims``); a ``Report`` (module docstring).  ValueError
     for an unknown method or a dimension it does not claim."""
-    from sphconv.methods import get_method
+    from sphconv.plugin.run import get_method
 
     meth = get_method(name)
     dims = meth.dims if dims is None else tuple(dims)

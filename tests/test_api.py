@@ -12,7 +12,9 @@ import pytest
 
 import reference as ref
 import sphconv
-import sphconv.api.core
+import sphconv.api
+import sphconv.api.evaluate
+import sphconv.api.prepared
 
 METHODS = sphconv.METHODS
 
@@ -134,8 +136,10 @@ def test_numpy_scalars_are_accepted_for_h_and_cond_limit(case):
 
 
 def test_docstring_example_runs():
-    failures, tried = doctest.testmod(sphconv.api.core, verbose=False)
-    assert tried >= 1 and failures == 0
+    # the package's examples (both engines) and prepare's
+    for mod in (sphconv.api, sphconv.api.prepared):
+        failures, tried = doctest.testmod(mod, verbose=False)
+        assert tried >= 1 and failures == 0, mod.__name__
 
 
 def test_result_fields_and_counts(case):
@@ -158,7 +162,7 @@ def test_prepare_and_run_prepared_equal_gradient(case):
     x, vol, f, h = case
     prepared = sphconv.prepare(x, vol, h)
     for method in METHODS:
-        a = sphconv.api.core.run_prepared(method, prepared, f)
+        a = sphconv.api.run_prepared(method, prepared, f)
         b = sphconv.gradient(method, x, vol, f, h)
         assert np.array_equal(a.grad, b.grad, equal_nan=True)
         assert np.array_equal(a.flag, b.flag)
@@ -168,7 +172,7 @@ def test_prepare_returns_the_prepared_state(case):
     x, vol, f, h = case
     for kernel, kappa in (("cubic_spline", None), ("quintic_spline", 2.5)):
         prep = sphconv.prepare(list(x), list(vol), h, kernel, kappa)
-        assert isinstance(prep, sphconv.api.core.Prepared)
+        assert isinstance(prep, sphconv.api.Prepared)
         assert prep.x.dtype == np.float64 and prep.x.shape == x.shape == prep.volume.shape
         assert np.array_equal(prep.x, x) and np.array_equal(prep.volume, vol)
         kern = sphconv.get_kernel(kernel)
@@ -190,28 +194,28 @@ def test_one_prepared_serves_every_method_field_and_cond_limit(case):
     for g in (f, np.sin(3.0 * x)):
         for method in ("sph", "kgc", "rk2", "rk4"):
             for cond_limit in (1e12, 10.0):
-                a = sphconv.api.core.run_prepared(method, prep, g, cond_limit)
+                a = sphconv.api.run_prepared(method, prep, g, cond_limit)
                 b = sphconv.gradient(method, x, vol, g, h, cond_limit=cond_limit)
                 for name in ("grad", "cond", "flag", "n_neighbours"):
                     assert np.array_equal(getattr(a, name), getattr(b, name), equal_nan=True)
     # cond_limit=10 flags rk4 particles that 1e12 does not: the limit really reaches the call
-    assert sphconv.api.core.run_prepared("rk4", prep, f, 10.0).n_singular > \
-        sphconv.api.core.run_prepared("rk4", prep, f).n_singular
+    assert sphconv.api.run_prepared("rk4", prep, f, 10.0).n_singular > \
+        sphconv.api.run_prepared("rk4", prep, f).n_singular
 
 
 def test_bind_call_rewrites_its_result_and_bind_validates(case):
     x, vol, f, h = case
     prep = sphconv.prepare(x, vol, h)
-    call, res = sphconv.api.core.bind("rk2", prep, f)
+    call, res = sphconv.api.bind("rk2", prep, f)
     call()
     first = res.grad.copy()
     res.grad[:] = 0.0
     call()
     assert np.array_equal(res.grad, first)
     with pytest.raises(ValueError, match=r"f has 3 values but x has"):
-        sphconv.api.core.bind("rk2", prep, f[:3])
+        sphconv.api.bind("rk2", prep, f[:3])
     with pytest.raises(ValueError, match=r"cond_limit must be a positive number"):
-        sphconv.api.core.bind("rk2", prep, f, 0.0)
+        sphconv.api.bind("rk2", prep, f, 0.0)
 
 
 def test_evaluate_into_is_the_only_caller_of_a_routine():
@@ -288,7 +292,7 @@ def test_thread_count_invariance(restore_threads):
     for threads in (1, n_max):
         numba.set_num_threads(threads)
         assert numba.get_num_threads() == threads
-        results[threads] = {m: sphconv.api.core.run_prepared(m, prepared, f) for m in METHODS}
+        results[threads] = {m: sphconv.api.run_prepared(m, prepared, f) for m in METHODS}
     n_flagged = 0
     for m in METHODS:
         a, b = results[1][m], results[n_max][m]

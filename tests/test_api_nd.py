@@ -1,8 +1,8 @@
-"""The d-dimensional API (sphconv.api.nd): shapes, vector fields, validation, reuse.
+"""The API on the cells engine (x of shape (N, d), sphconv.api): shapes, vector fields, validation, reuse.
 
 x of shape (N, d) (d = 1, 2, 3) runs the cells engine; x of shape (N,) runs the line
 engine unless the method has no line routine or f has components (the 1D-caller rule
-of api_nd's docstring), and then keeps the 1D shapes.
+of sphconv.api.evaluate's docstring), and then keeps the 1D shapes.
 """
 from __future__ import annotations
 
@@ -13,8 +13,8 @@ import reference_nd as ref
 import sphconv
 from nd_cases import (BOTH, CORE, FACTOR, ND_METHODS, assert_within, check_flag_contract,
                       neighbour_mask, particles, roundoff, smooth_field)
-from sphconv.api.core import GradientResult, bind, prepare, run_prepared
-from sphconv.api.nd import MAX_COORD, PreparedND, kernel_sums
+from sphconv.api import GradientResult, bind, prepare, run_prepared
+from sphconv.api import MAX_COORD, Prepared, kernel_sums
 
 
 def _set(d, layout="jittered", n=None, seed=6):
@@ -50,9 +50,11 @@ def test_shapes_in_and_out(d):
 
 def test_x_of_shape_n_by_d_always_runs_the_cells_engine():
     x, vol, f, h = _set(1)
-    assert isinstance(prepare(x, vol, h), PreparedND)
-    assert not isinstance(prepare(x[:, 0], vol, h), PreparedND)
     prep = prepare(x, vol, h)
+    assert isinstance(prep, Prepared) and prep.engine == "cells"
+    line = prepare(x[:, 0], vol, h)
+    assert isinstance(line, Prepared) and line.engine == "line"
+    assert line.as_cells.engine == "cells" and prep.as_cells is prep
     assert prep.dim == 1 and prep.n == x.shape[0] and prep.radius == 2.0 * h
 
 
@@ -129,12 +131,12 @@ def test_methods_without_a_line_routine_run_on_1d_x(method):
 
 def test_a_1d_prepared_serves_the_cells_engine_too():
     # One Prepared of x of shape (N,) serves the line methods, the implicit gradients
-    # and vector fields (through Prepared.as_nd, built once), and results can be
+    # and vector fields (through Prepared.as_cells, built once), and results can be
     # written into again.
     x2, vol, f, h = _set(1)
     x = x2[:, 0].copy()
     prep = prepare(x, vol, h)
-    assert prep.as_nd is prep.as_nd
+    assert prep.as_cells is prep.as_cells
     a = run_prepared("rk1_ig", prep, f)
     assert np.array_equal(a.grad, sphconv.gradient("rk1_ig", x, vol, f, h).grad)
     b = run_prepared("rk2_ig", prep, np.cos(x), out=a)

@@ -17,8 +17,8 @@ import pytest
 import sphconv
 from nd_cases import (BOTH, CORE, EPS, FACTOR, ND_METHODS, assert_within,
                       check_flag_contract, particles, roundoff, smooth_field)
-from sphconv.api.core import bind, prepare
-from sphconv.api.nd import kernel_sums
+from sphconv.api import bind, prepare
+from sphconv.api import kernel_sums
 from sphconv.statuses import FLAG_FEW, FLAG_ILLCOND, FLAG_SINGULAR
 from sphconv.threads import limit_threads
 

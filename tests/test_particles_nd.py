@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import sphconv
-import sphconv.api.nd
+import sphconv.api
 from sphconv.particles import box as particles_nd
 from sphconv.limits import MAX_PARTICLES
 from sphconv.particles.line import SpacingTooFine
@@ -332,23 +332,23 @@ def brute_kernel_sums(x, h, kernel="cubic_spline", kappa=None):
 
 def _has_kernel_sums():
     try:
-        import sphconv.api.nd  # noqa: F401
+        import sphconv.api  # noqa: F401
     except ImportError:
-        return hasattr(sphconv.api.core, "kernel_sums")
+        return hasattr(sphconv.api, "kernel_sums")
     return True
 
 
 @pytest.fixture
 def kernel_sums():
-    """sphconv.api.core.kernel_sums (until api exports it, sphconv.api.nd's)."""
-    ks = getattr(sphconv.api.core, "kernel_sums", None)
+    """sphconv.api.kernel_sums."""
+    ks = getattr(sphconv.api, "kernel_sums", None)
     if ks is None:
-        ks = pytest.importorskip("sphconv.api.nd").kernel_sums
+        ks = pytest.importorskip("sphconv.api").kernel_sums
     return ks
 
 
 def test_shepard_volumes_are_one_over_the_kernel_sum(monkeypatch):
-    # The wiring, with the brute-force sum standing in for sphconv.api.nd.kernel_sums: V_i
+    # The wiring, with the brute-force sum standing in for sphconv.api.kernel_sums: V_i
     # = 1 / sum_j W_ij exactly, the arguments passed through, in 1D, 2D and 3D.
     calls = []
 
@@ -356,7 +356,7 @@ def test_shepard_volumes_are_one_over_the_kernel_sum(monkeypatch):
         calls.append((np.shape(x), h, kernel, kappa))
         return brute_kernel_sums(x, h, kernel, kappa)
 
-    monkeypatch.setattr(sphconv.api.nd, "kernel_sums", fake)
+    monkeypatch.setattr(sphconv.api, "kernel_sums", fake)
     for d, layout, kw in ((1, "jittered", {}), (2, "hex", {"kernel": "quintic_spline"}),
                           (3, "random", {"kappa": 2.5})):
         x, vol = sphconv.make_particles(layout, 0.0, 1.0, 0.25, dim=d, seed=3,

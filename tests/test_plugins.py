@@ -14,7 +14,7 @@ import pytest
 from click.testing import CliRunner
 
 import sphconv
-import sphconv.api.nd
+import sphconv.api
 import sphconv.plugin
 import sphconv.results.store
 from sphconv.cli.main import main
@@ -110,7 +110,7 @@ def test_pairs_equal_a_brute_force_neighbour_search(d):
     assert np.allclose(mine, -ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max())
     shepard = np.zeros(prep.n)
     np.add.at(shepard, i_of, p.w / prep.volume[p.j])
-    assert np.allclose(shepard, sphconv.api.nd.kernel_sums(xs, h), rtol=1e-12)
+    assert np.allclose(shepard, sphconv.api.kernel_sums(xs, h), rtol=1e-12)
 
 
 @pytest.mark.parametrize("d", [1, 2])

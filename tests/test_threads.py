@@ -60,20 +60,20 @@ def test_limit_threads_restores_the_count():
 def test_the_bound_call_records_and_uses_its_thread_count():
     x, vol = sphconv.make_particles("cells", 0.0, 1.0, 1.0 / 64)
     prep = sphconv.prepare(x, vol, 3.0 / 64)
-    call, res = sphconv.api.core.bind("rk2", prep, np.sin(x))
+    call, res = sphconv.api.bind("rk2", prep, np.sin(x))
     assert call.threads == threads_for("rk2", prep.n, prep.neighbours.n_pairs) == 1
     seen = []
-    real = sphconv.api.core._run
+    real = sphconv.api.evaluate._run
 
     def spy(*a):
         seen.append(numba.get_num_threads())
         return real(*a)
 
-    sphconv.api.core._run = spy
+    sphconv.api.evaluate._run = spy
     try:
         call()
     finally:
-        sphconv.api.core._run = real
+        sphconv.api.evaluate._run = real
     assert seen == [1]  # ran serially although Numba has more threads
     assert numba.get_num_threads() == numba.config.NUMBA_NUM_THREADS  # and restored
 

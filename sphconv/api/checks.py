@@ -1,6 +1,6 @@
 """Input checks of the API in one jitted pass each: no temporary arrays.
 
-``sphconv.api.core`` validates positions, volumes and fields before every evaluation.  With
+``sphconv.api`` validates positions, volumes and fields before every evaluation.  With
 NumPy that is several whole-array temporaries (``isfinite``, ``diff``, comparisons) per
 argument, about as long as a cheap method's routine at large N; these scans read each
 array once and return the first offending index of each kind, from which the API builds

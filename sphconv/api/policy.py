@@ -21,8 +21,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from sphconv.api.core import Prepared, evaluate_into
-from sphconv.methods import METHODS, get_method
+from sphconv.api.evaluate import evaluate_into
+from sphconv.api.prepared import Prepared
+from sphconv.methods import METHODS
+from sphconv.plugin.run import get_method
 
 __all__ = ["POLICIES", "FALLBACK", "apply_policy", "check_policy"]
 

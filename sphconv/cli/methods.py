@@ -35,7 +35,7 @@ def verify_method(name, dims, as_json):
     """
     import os
 
-    from sphconv.methods import get_method
+    from sphconv.plugin.run import get_method
     from sphconv.testing import check_method
 
     if os.getcwd() not in sys.path:  # "module:function" beside the user, as in a study

@@ -18,7 +18,7 @@ In 1D every check here gives what sphconv.config.scene gave before 2D and 3D exi
 from __future__ import annotations
 
 from sphconv.config import scene as setting
-from sphconv.methods import get_method
+from sphconv.plugin.run import get_method
 from sphconv.particles.box import DIMS, LAYOUTS_ND, layout_for
 from sphconv.config.validate import choice, fail, integer
 

@@ -136,7 +136,7 @@ BYTES_PER_PARTICLE_1D = 112
 
 def bytes_per_particle(dim: int) -> int:
     """What a case holds per particle at its peak, in bytes.  1D:
-    :data:`BYTES_PER_PARTICLE_1D`.  2D and 3D (the cells engine, ``sphconv.api.nd``):
+    :data:`BYTES_PER_PARTICLE_1D`.  2D and 3D (the cells engine, ``sphconv.api``):
     positions twice (the caller's and the cell-ordered copy, 16 d), volumes twice (16),
     the field twice (16), exact gradient, gradient and the engine's cell-ordered
     gradient (24 d), cond (8), flag (1), neighbour counts (8) and the cell list's order

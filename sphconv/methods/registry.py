@@ -3,16 +3,16 @@
 A method is one jitted routine plus the facts the rest of sphconv relies on (its
 ``Method`` entry).  Every routine, whatever its engine, obeys these rules:
 
-1. **Signature.**  ``routine(x, vol, f, h, kid, qscale, norm, lo, hi, order,
+1. **Signature.**  ``routine(x, vol, f, h, index, qscale, norm, lo, hi, order,
    cond_limit, grad, cond, flag)``, all plain arrays and numbers, returning nothing:
 
    * ``x, vol, f``: float64, shape ``(N,)``, C-contiguous: positions (strictly
      increasing for the line engine), volumes (> 0) and field values, all finite;
    * ``h``: float, the smoothing length (> 0);
-   * ``kid, qscale, norm``: ``Kernel.kid`` (a ``KernelIndex``: the kernel's index in
-     ``sphconv.KERNELS``, which jitted code receives as the address of that kernel's
-     compiled pair table, so a routine is compiled once for every kernel), float,
-     float: the two numbers of ``Kernel.scaled`` (kernels.py);
+   * ``index, qscale, norm``: ``Kernel.index`` (a ``KernelIndex``, which jitted code
+     receives as the address of that kernel's compiled code, so a routine is compiled
+     once for every kernel: ``sphconv.kernels.index``), float, float: the two numbers
+     of ``Kernel.scaled`` (``sphconv.kernels.registry``);
    * ``lo, hi``: int64, shape ``(N,)``: the neighbour window of each particle,
      ``lo[i] <= j < hi[i]`` (``sphconv.neighbours.windows``), self included;
    * ``order``: int, the polynomial order p of the reproducing-kernel family
@@ -21,16 +21,16 @@ A method is one jitted routine plus the facts the rest of sphconv relies on (its
    * ``grad, cond``: float64, shape ``(N,)``, and ``flag``: int8, shape ``(N,)``:
      outputs, every element written.
 
-   The API (``sphconv.api.core``) validates everything before the call; a routine checks
+   The API (``sphconv.api``) validates everything before the call; a routine checks
    nothing of its inputs.
 
    The cells engine's routine (``nd_routine``, any d = 1, 2, 3) takes
-   ``(x, vol, f, h, sid, qscale, norm, radius, start, shape, order, tabs, cond_limit,
+   ``(x, vol, f, h, index, qscale, norm, radius, start, shape, order, tabs, cond_limit,
    perm, grad, cond, flag)``: ``x`` (N, d), ``vol`` and ``f`` (N, m) in the cell
-   list's order; ``sid`` the ``Kernel.sid`` of the kernel of dimension d (a
-   ``kernels_nd.ShapeIndex``); ``radius = kappa h``; ``start``, ``shape`` (a tuple of
+   list's order; ``index`` the ``Kernel.index`` of the kernel viewed in dimension d
+   (the same ``KernelIndex`` type); ``radius = kappa h``; ``start``, ``shape`` (a tuple of
    d ints) and ``perm`` (its ``order``) from ``sphconv.neighbours.cells.CellList``;
-   ``tabs`` the monomial tables ``cells_rk.rk_tables(d, order)``; outputs ``grad``
+   ``tabs`` the monomial tables ``sphconv.methods.cells.rk.rk_tables(d, order)``; outputs ``grad``
    (N, m, d), ``cond``, ``flag`` (N,) written at ``perm[i]``, the caller's order
    (``sphconv.methods.cells.engine``).
 2. **Scaled offsets.**  Moments are built in ``s = (x_i - x_j) / h``, so every matrix
@@ -68,9 +68,11 @@ A method is one jitted routine plus the facts the rest of sphconv relies on (its
    the cells routine runs there too (x of shape (N, 1)), a free cross-check.
 
 To add a method: write its routine (for the line engine usually an accumulator for
-``line._sweep`` and a finish loop, see ``line_plain``; for the cells engine a body for
-``cells.sweep_cells``, see ``cells_plain``), then add one ``Method`` to ``METHODS``
-below; the test suite then holds it to rules 3-6.
+the sweep of ``line.engine`` and a finish loop, see ``line.plain``; for the cells engine
+a body for ``cells.engine.sweep_cells``, see ``cells.plain``), then add one ``Method``
+to ``METHODS`` below; the test suite then holds it to rules 3-6.  ``METHODS`` is the
+low-level table of built-in methods; names are resolved, user methods included, by
+``sphconv.plugin.run.get_method``.
 """
 from __future__ import annotations
 
@@ -82,10 +84,9 @@ from sphconv.methods.cells.plain import cgck_nd, kgc_nd, sph_diff_nd, sph_nd
 from sphconv.methods.cells.rk import rk_ig_nd, rk_nd
 from sphconv.methods.line.closed import rk1_routine, rk2_routine
 from sphconv.methods.line.plain import cgck_routine, kgc_routine, sph_diff_routine, sph_routine
-from sphconv.util import lookup
 from sphconv.methods.line.rkp import rkp_routine
 
-__all__ = ["Method", "METHODS", "get_method", "MAX_ORDER"]
+__all__ = ["Method", "METHODS", "MAX_ORDER"]
 
 #: Highest order p of the reproducing-kernel family in the registry (rk0 ... rk6).
 MAX_ORDER = 6
@@ -168,17 +169,3 @@ METHODS: dict[str, Method] = {
     )
 }
 
-
-def get_method(name: str) -> Method:
-    """Look a method up by name: a built-in one of ``METHODS``, else a user's
-    (``sphconv.plugin``: a ``"module:attr"`` spec, or the name of an installed plugin of
-    the entry-point group ``sphconv.methods``); ValueError names the allowed ones, or
-    what is wrong with the user's."""
-    if isinstance(name, str) and name not in METHODS:
-        from sphconv.plugin.run import find_method
-
-        try:
-            return find_method(name)
-        except KeyError:
-            pass
-    return lookup(METHODS, name, "method")

@@ -402,11 +402,11 @@ def check_volumes(volumes, dim: int, default: str, h=None, kernel="cubic_spline"
 def shepard_volumes(x, h, kernel="cubic_spline", kappa=None) -> np.ndarray:
     """``V_i = 1 / sum_j W_ij``, the inverse SPH number density (self included), with the
     kernel of x's dimension (x (N,) or (N, d)), through
-    :func:`sphconv.api.nd.kernel_sums` (which validates x, h, kernel and kappa).
+    :func:`sphconv.api.kernel_sums` (which validates x, h, kernel and kappa).
 
     Returns float64 (N,), every value positive and finite; ValueError when ``h`` is so
     small that a sum overflows (``W(0) = sigma_d / h^d``)."""
-    from sphconv.api.nd import kernel_sums
+    from sphconv.api import kernel_sums
 
     sums = np.asarray(kernel_sums(x, h, kernel=kernel, kappa=kappa), dtype=np.float64)
     with np.errstate(divide="ignore", over="ignore"):

@@ -1,6 +1,6 @@
 """The neighbour map of a plugin method: every pair within the support, per particle.
 
-``build_pairs(prepared)`` turns a ``PreparedND`` (particles in cell order, their cell
+``build_pairs(prepared)`` turns a ``Prepared`` of the cells engine (particles in cell order, their cell
 list) into a ``Pairs``: for particle i (cell order) its neighbours ``j[k]`` for
 ``start[i] <= k < start[i + 1]``, self included, in the order the built-in methods visit
 them (``sphconv.methods.cells.engine.gather``: the stencil's runs of cells in order, each run in
@@ -25,7 +25,7 @@ import numpy as np
 from numba import int64, prange
 
 from sphconv._jit import jit
-from sphconv.methods.cells.engine import CELL_CHUNK, _MAX_RUNS, chunk_bounds, chunk_scratch, gather
+from sphconv.methods.cells.engine import CELL_CHUNK, MAX_RUNS, chunk_bounds, chunk_scratch, gather
 from sphconv.neighbours.cells import stencil_runs
 
 __all__ = ["Pairs", "build_pairs", "pair_bytes", "pair_list_bytes"]
@@ -80,8 +80,8 @@ def _fill(x, vol, h, sid, qscale, norm, radius, start, shape, offsets, jo, so, w
     for q in prange(bounds.size - 1):
         c0 = bounds[q]
         c1 = bounds[q + 1]
-        lo = np.empty(_MAX_RUNS, dtype=np.int64)
-        hi = np.empty(_MAX_RUNS, dtype=np.int64)
+        lo = np.empty(MAX_RUNS, dtype=np.int64)
+        hi = np.empty(MAX_RUNS, dtype=np.int64)
         cap = (chunk_scratch(start, shape, c0, c1, lo, hi) + 3) // 4 * 4
         J = np.empty(cap, dtype=np.int64)
         S = np.empty(d * cap)
@@ -112,7 +112,7 @@ def _fill(x, vol, h, sid, qscale, norm, radius, start, shape, offsets, jo, so, w
 
 
 def build_pairs(prepared) -> Pairs:
-    """The ``Pairs`` of a ``sphconv.api.nd.PreparedND`` (module docstring)."""
+    """The ``Pairs`` of a ``sphconv.api.Prepared`` on the cells engine (module docstring)."""
     cl = prepared.neighbours
     n, d = prepared.n, prepared.dim
     counts = np.asarray(cl.n_neighbours)[cl.order]  # cell order

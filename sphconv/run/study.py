@@ -25,11 +25,12 @@ from pathlib import Path
 
 import numpy as np
 
-from sphconv.api.core import bind, prepare
+from sphconv.api import bind, prepare
 from sphconv.config.load import Scene, Study
 from sphconv.fields.registry import FIELDS, FieldSpec, make_field
 from sphconv.kernels import get_kernel
-from sphconv.methods import METHODS, get_method
+from sphconv.methods import METHODS
+from sphconv.plugin.run import get_method
 from sphconv.run.norms import error_norms, roundoff_floor
 from sphconv.particles.files import FILE_LAYOUT, case_count, case_particles, file_entry
 from sphconv.particles.line import make_particles, n_intervals

@@ -41,12 +41,22 @@ from sphconv._jit import address_of, call_native, jit
 from sphconv.kernels.index import shape_eval
 from sphconv.neighbours.cells import stencil_runs
 
-__all__ = ["CELL_CHUNK", "run_cells", "sweep_cells", "gather", "chunk_scratch", "chunk_bounds"]
+__all__ = ["CELL_CHUNK", "MAX_RUNS", "run_cells", "sweep_cells", "gather", "chunk_scratch",
+           "chunk_bounds", "take_rows"]
 
 #: Particles per chunk of the parallel loop (about).
 CELL_CHUNK = 256
-#: Runs of a stencil in 3D (3^(d-1)): the length of the run arrays.
-_MAX_RUNS = 9
+#: Most runs of cells a stencil row has (3^(d-1) for d <= 3).
+MAX_RUNS = 9
+
+
+@jit
+def take_rows(f, order, out):
+    """``out[p] = f[order[p]]`` for 2D f: the field in cell order (``order`` a
+    ``CellList.order``), what every cells routine reads."""
+    for p in range(order.size):
+        for c in range(f.shape[1]):
+            out[p, c] = f[order[p], c]
 
 
 @jit(wrappers=False)
@@ -155,8 +165,8 @@ def sweep_cells(x, vol, f, h, sid, qscale, norm, radius, start, shape, tabs, con
     method's sums (the body zeroes what it uses), followed by ``slot_len`` doubles per
     neighbour slot (``cap`` slots), and ``iwork`` 16 int64 (pivots).  Inlined into each method's chunk function."""
     d = len(shape)
-    lo = np.empty(_MAX_RUNS, dtype=np.int64)
-    hi = np.empty(_MAX_RUNS, dtype=np.int64)
+    lo = np.empty(MAX_RUNS, dtype=np.int64)
+    hi = np.empty(MAX_RUNS, dtype=np.int64)
     # a multiple of 4, with room to pad a particle's slots to one (cells_rk._dot4)
     cap = (chunk_scratch(start, shape, c0, c1, lo, hi) + 3) // 4 * 4
     J = np.empty(cap, dtype=np.int64)

@@ -28,7 +28,7 @@ import numpy as np
 from sphconv._jit import jit
 from sphconv.statuses import FLAG_OK
 from sphconv.methods.cells.engine import run_cells, sweep_cells
-from sphconv.methods.line.engine import _flag
+from sphconv.methods.line.engine import first_flag
 from sphconv.methods.small import inverse_norm1_lu, lu, lu_solve, norm1
 
 __all__ = ["sph_nd", "sph_diff_nd", "kgc_nd", "cgck_nd", "kernel_sum_nd"]
@@ -84,7 +84,7 @@ def _corrected(i, n_in, h, M, G, m, d, work, piv, cond_limit, extra, bad, perm, 
     ok = lu(work[M:M + d * d], d, piv)
     inv = inverse_norm1_lu(work[M:M + d * d], piv, d, work[G + m * d:])
     ci = max(mn * inv, inv, extra) if ok else np.inf
-    fl = _flag(n_in < d + 1, (not ok) | bad, ci > cond_limit)
+    fl = first_flag(n_in < d + 1, (not ok) | bad, ci > cond_limit)
     o = perm[i]
     cond[o] = ci
     flag[o] = fl

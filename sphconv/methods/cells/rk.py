@@ -47,7 +47,7 @@ from sphconv._jit import jit
 from sphconv.statuses import FLAG_OK
 from sphconv.methods import basis
 from sphconv.methods.cells.engine import run_cells, sweep_cells
-from sphconv.methods.line.engine import _flag
+from sphconv.methods.line.engine import first_flag
 from sphconv.methods.small import chol_solve, cholesky, inverse_norm1_chol, norm1
 
 __all__ = ["rk_nd", "rk_ig_nd", "rk_tables"]
@@ -182,7 +182,7 @@ def _factor(i, n_in, work, tabs, MOM, MAT, COL, nb, cond_limit):
     ok = cholesky(work[MAT:MAT + nb * nb], nb)
     inv = inverse_norm1_chol(work[MAT:MAT + nb * nb], nb, work[COL:COL + nb])
     ci = mn * inv if ok else np.inf
-    return _flag(n_in < nb, not ok, ci > cond_limit), ci
+    return first_flag(n_in < nb, not ok, ci > cond_limit), ci
 
 
 @jit(inline=True)

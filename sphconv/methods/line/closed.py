@@ -32,7 +32,7 @@ from numba import uint64
 
 from sphconv._jit import jit
 from sphconv.statuses import FLAG_OK
-from sphconv.methods.line.engine import _CHUNK, _R, _ROW, _accumulate, _few, _flag, _run_chunks
+from sphconv.methods.line.engine import _CHUNK, _R, _ROW, _accumulate, _few, first_flag, _run_chunks
 
 __all__ = ["rk1_routine", "rk2_routine"]
 
@@ -74,7 +74,7 @@ def _rk1_chunk(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad,
         det = m0 * m2 - m1 * m1
         nrm = max(abs(m0) + abs(m1), abs(m1) + abs(m2))
         ci = nrm * nrm / det if det > 0.0 else np.inf
-        fl = _flag(_few(lo, hi, i, 2), not det > 0.0, ci > cond_limit)
+        fl = first_flag(_few(lo, hi, i, 2), not det > 0.0, ci > cond_limit)
         # T_k = h dM_k/dx = k M_{k-1} + D_k
         t0 = d0
         t1 = m0 + d1
@@ -167,7 +167,7 @@ def _rk2_chunk(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad,
         g1 = acc[q + _R[14]]
         g2 = acc[q + _R[15]]
         ci, det = _cond1_sym3(m0, m1, m2, m3, m4)
-        fl = _flag(_few(lo, hi, i, 3), not det > 0.0, ci > cond_limit)
+        fl = first_flag(_few(lo, hi, i, 3), not det > 0.0, ci > cond_limit)
         t0 = d0
         t1 = m0 + d1
         t2 = 2.0 * m1 + d2

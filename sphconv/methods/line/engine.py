@@ -1,4 +1,4 @@
-"""The line engine: the 1D pair sweep every method of sphconv runs on today.
+"""The line engine: the 1D pair sweep of sorted windows, the fast path in 1D.
 
 Contract (what a method module gets from here)
 ----------------------------------------------
@@ -26,13 +26,14 @@ one-accumulator sph and sph_diff), one ``prange`` iteration each (the loop of
 ``_run_chunks``, which calls the method's chunk function through its address, so that
 the parallel loop's own compiled levels do not compile it again: ``sphconv._jit``),
 split into blocks whose windows have similar extents (``_block_end``).  For a block,
-``pair_table`` (kernels.py) evaluates s, w and dw once per unordered pair, and the
+``pair_table`` (``sphconv.kernels.index``) evaluates s, w and dw once per unordered pair, and the
 pairs are then swept by offset ``d = j - i``: for each d one loop over the block's
 particles, which LLVM vectorises, adding into per-particle accumulator rows.  After
 each offset an optional ``flush(acc, poff, cnt, aux)`` runs over the ``cnt`` slots just
 written from chunk position ``poff``: the rk_p family stages the slot values there and
 then adds all their powers of s in vectorised loops.  The per-particle finish of every
-method is branch-free (``_flag``) so that it vectorises too.  Scratch is per chunk and
+method is branch-free (``first_flag``) so that it vectorises
+too.  Scratch is per chunk and
 O(chunk x window): no pair list, nothing of size N beyond the arguments.
 """
 from __future__ import annotations
@@ -217,7 +218,7 @@ def _accumulate(x, vol, f, h, kid, qscale, norm, lo, hi, c0, c1, size, accumulat
 
 
 @jit(inline=True)
-def _flag(few, singular, illcond):
+def first_flag(few, singular, illcond):
     """The first of FEW, SINGULAR, ILLCOND that holds, else OK; branch-free so that the
     finish loops vectorise (an if/elif chain there makes LLVM predicate the stores)."""
     fl = illcond * FLAG_ILLCOND

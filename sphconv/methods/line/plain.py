@@ -20,7 +20,7 @@ non-positive ``M_0``) is flagged singular.
 Why the routines look alike: each is a module-level jitted function with the shared
 signature, a chunk function and an accumulator, because Numba caches only functions
 defined at module level (a factory or closure making them could not be cached); what
-they share is in ``line`` (``_run_chunks``, ``_accumulate``, ``_flag``).
+they share is in ``line`` (``_run_chunks``, ``_accumulate``, ``first_flag``).
 """
 from __future__ import annotations
 
@@ -29,7 +29,7 @@ from numba import uint64
 
 from sphconv._jit import jit
 from sphconv.statuses import FLAG_OK
-from sphconv.methods.line.engine import _CHUNK, _LIGHT, _R, _ROW, _accumulate, _few, _flag, _run_chunks
+from sphconv.methods.line.engine import _CHUNK, _LIGHT, _R, _ROW, _accumulate, _few, first_flag, _run_chunks
 
 __all__ = ["sph_routine", "sph_diff_routine", "kgc_routine", "cgck_routine"]
 
@@ -101,7 +101,7 @@ def _kgc_chunk(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad,
         g0 = acc[q + _R[1]]
         big_a = -d1  # sum V (x_j - x_i) dW/dx_i, continuum value 1
         ci = 1.0 / abs(big_a) if big_a != 0.0 else np.inf
-        fl = _flag(_few(lo, hi, i, 2), big_a == 0.0, ci > cond_limit)
+        fl = first_flag(_few(lo, hi, i, 2), big_a == 0.0, ci > cond_limit)
         cond[i] = ci
         flag[i] = fl
         grad[i] = g0 / (big_a * h) if fl == FLAG_OK else np.nan
@@ -143,7 +143,7 @@ def _cgck_chunk(x, vol, f, h, kid, qscale, norm, lo, hi, order, cond_limit, grad
         big_a = (-d1 + m1 * gam) / m0  # eq. 11, sum V (x_j - x_i) grad W0_j
         ci = 1.0 / abs(big_a) if big_a != 0.0 else np.inf
         ci = max(ci, 1.0 / m0)
-        fl = _flag(_few(lo, hi, i, 2), (big_a == 0.0) | (not m0 > 0.0), ci > cond_limit)
+        fl = first_flag(_few(lo, hi, i, 2), (big_a == 0.0) | (not m0 > 0.0), ci > cond_limit)
         cond[i] = ci
         flag[i] = fl
         grad[i] = (g0 - f0 * gam) / (m0 * big_a * h) if fl == FLAG_OK else np.nan

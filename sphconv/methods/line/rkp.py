@@ -31,7 +31,7 @@ from numba import int64, prange, uint64
 
 from sphconv._jit import address_of, call_native, jit
 from sphconv.statuses import FLAG_OK
-from sphconv.methods.line.engine import _CHUNK, _R, _ROW, _ROWU, _chunk, _few, _flag, _sweep_chunk
+from sphconv.methods.line.engine import _CHUNK, _R, _ROW, _ROWU, _chunk, _few, first_flag, _sweep_chunk
 from sphconv.methods.linalg import cholesky, dense_index, inverse, norm1, solve
 
 __all__ = ["rkp_routine"]
@@ -156,7 +156,7 @@ def _rkp_finish(acc, nm, nb, c0, c1, lo, hi, h, cond_limit, grad, cond, flag):
     for q in range(cnt):
         i = uint64(c0) + q
         ci = nrm[q] * ninv[q] if ok[q] else np.inf
-        fl = _flag(_few(lo, hi, i, nb), not ok[q], ci > cond_limit)
+        fl = first_flag(_few(lo, hi, i, nb), not ok[q], ci > cond_limit)
         cond[i] = ci
         flag[i] = fl
         grad[i] = hg[q] / h if fl == FLAG_OK else np.nan
