@@ -7,6 +7,7 @@ Usage
     python -m benchmarks.run            # full suite -> results/bench/
     python -m benchmarks.run --quick    # CI smoke test (< 60 s) -> results/bench/quick/
     python -m benchmarks.run --out DIR  # elsewhere
+    python -m benchmarks.cells_vs_line  # the cells engine at d = 1 against the line engine
 
 What it writes
 --------------

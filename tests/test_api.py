@@ -220,7 +220,7 @@ def test_bind_call_rewrites_its_result_and_bind_validates(case):
 
 def test_evaluate_into_is_the_only_caller_of_a_routine():
     # One place per engine spells the routine's arguments (_run: the line engine's 14,
-    # _run_nd: the cells engine's 17); a second copy could pass them in another order and
+    # _run_cells: the cells engine's 17); a second copy could pass them in another order and
     # still run.  (A textual check: it catches `.routine(` and a routine called with the
     # prepared positions first, the ways a caller would write it.)
     root = Path(sphconv.__file__).resolve().parent
@@ -228,8 +228,8 @@ def test_evaluate_into_is_the_only_caller_of_a_routine():
     pattern = r"\.routine\(|routine\(\s*prepared\.x"
     callers = sorted(str(p.relative_to(root.parent)) for p in files
                      if re.search(pattern, p.read_text()))
-    assert callers == ["sphconv/api/core.py"]
-    assert len(re.findall(pattern, (root / "api" / "core.py").read_text())) == 2
+    assert callers == ["sphconv/api/evaluate.py"]
+    assert len(re.findall(pattern, (root / "api" / "evaluate.py").read_text())) == 2
 
 
 def test_inputs_are_not_modified(case):

@@ -45,7 +45,7 @@ from numba import uint64
 
 from sphconv._jit import jit
 from sphconv.statuses import FLAG_OK
-from sphconv.methods import basis
+from sphconv.methods.basis import derivative_index, exponents, n_terms, pair_index, term_index
 from sphconv.methods.cells.engine import run_cells, sweep_cells
 from sphconv.methods.line.engine import first_flag
 from sphconv.methods.small import chol_solve, cholesky, inverse_norm1_chol, norm1
@@ -56,10 +56,10 @@ __all__ = ["rk_nd", "rk_ig_nd", "rk_tables"]
 @lru_cache(maxsize=None)
 def rk_tables(d: int, p: int) -> tuple:
     """The int64 tables of the module docstring for dimension d and order p."""
-    exps = basis.exponents(d, 2 * p)
-    where = basis.term_index(d, 2 * p)
+    exps = exponents(d, 2 * p)
+    where = term_index(d, 2 * p)
     nm = exps.shape[0]
-    nb = basis.n_terms(d, p)
+    nb = n_terms(d, p)
     par = np.zeros(nm, dtype=np.int64)
     ax = np.zeros(nm, dtype=np.int64)
     for al in range(1, nm):
@@ -68,13 +68,13 @@ def rk_tables(d: int, p: int) -> tuple:
         e[k] -= 1
         par[al] = where[tuple(int(v) for v in e)]
         ax[al] = k
-    pidx = basis.pair_index(d, p).reshape(-1).astype(np.int64)
+    pidx = pair_index(d, p).reshape(-1).astype(np.int64)
     tidx = np.zeros(d * nb * nb, dtype=np.int64)
     tcoef = np.zeros(d * nb * nb, dtype=np.int64)
     didx = np.zeros(d * nb, dtype=np.int64)
     dcoef = np.zeros(d * nb, dtype=np.int64)
     for k in range(d):
-        coef, index = basis.derivative_index(d, p, k)
+        coef, index = derivative_index(d, p, k)
         for a in range(nb):
             if coef[a]:
                 didx[k * nb + a] = index[a]
