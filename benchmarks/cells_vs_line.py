@@ -80,7 +80,8 @@ def run(cfg: dict, log=print) -> list[dict]:
             for method in cfg["methods"]:
                 row = measure_case(method, n, eta, cfg)
                 rows.append(row)
-                log(f"{method:5s} N={row['n']:8d} eta={eta:3.1f}  line {row['line_s'] * 1e3:9.3f} ms"
+                log(f"{method:5s} N={row['n']:8d} eta={eta:3.1f}"
+                    f"  line {row['line_s'] * 1e3:9.3f} ms"
                     f"  cells {row['cells_s'] * 1e3:9.3f} ms  ratio {row['ratio']:6.2f}"
                     f"  max rel diff {row['max_rel_diff']:.1e}")
     return rows

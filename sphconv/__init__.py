@@ -6,7 +6,8 @@ any method or field on them), ``GradientResult``, ``make_particles``, and the re
 ``KERNELS``, ``METHODS``, ``LAYOUTS`` with their lookups.  Conventions and formulas:
 docs/conventions.md.
 """
-from sphconv.api import DEFAULT_COND_LIMIT, GradientResult, Prepared, gradient, prepare, run_prepared
+from sphconv.api import (DEFAULT_COND_LIMIT, GradientResult, Prepared, gradient, prepare,
+                         run_prepared)
 from sphconv.kernels import KERNELS, get_kernel
 from sphconv.methods import METHODS
 from sphconv.plugin.run import get_method
