@@ -12,9 +12,11 @@ before it: ``LAYOUTS`` the layouts built in 1D (so that ``for name in LAYOUTS:
 make_particles(name, a, b, dx)`` builds each), ``LAYOUTS_ND`` those built in d >= 2,
 name -> their :class:`sphconv.particles.Layout` in that dimension.
 """
-from sphconv.api.core import DEFAULT_COND_LIMIT, GradientResult, Prepared, gradient, prepare, run_prepared
-from sphconv.kernels.shapes import KERNELS, get_kernel
-from sphconv.methods import METHODS, get_method
+from sphconv.api import (DEFAULT_COND_LIMIT, GradientResult, Prepared, gradient, prepare,
+                         run_prepared)
+from sphconv.kernels import KERNELS, get_kernel
+from sphconv.methods import METHODS
+from sphconv.plugin.run import get_method
 from sphconv.neighbours import windows
 from sphconv.particles import LAYOUTS_ND, layouts_in, load_particles, make_particles
 from sphconv.fields.user import check_function

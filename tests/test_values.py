@@ -14,8 +14,7 @@ from sphconv import gradient
 from sphconv.config.load import parse_study
 from sphconv.errors import UserError
 from sphconv.fields.registry import check_field_param
-from sphconv.kernels.dims import for_dim
-from sphconv.kernels.shapes import KERNELS
+from sphconv.kernels import KERNELS
 from sphconv.neighbours.cells import CellList
 
 from sphconv.particles import make_particles, n_intervals
@@ -74,7 +73,7 @@ WHOLE_CHECKS = {
     "values.integer": (lambda v: values.integer(v, "k"), 3),
     "layout seed": (lambda v: make_particles("jittered", 0.0, 2.0, 0.5, seed=v), 3),
     "layout nd dim": (lambda v: make_particles("nodes", 0.0, 2.0, 0.5, dim=v), 2),
-    "kernel dim": (lambda v: for_dim(KERNELS["cubic_spline"], v), 2),
+    "kernel dim": (lambda v: KERNELS["cubic_spline"].for_dim(v), 2),
     "field p": (lambda v: check_field_param("power", "p", v), 2),
     "study dim": (lambda v: parse_study(STUDY.format(key="dim", value=_toml(v)
                                                      if not values.is_whole(v) else v)), 1),

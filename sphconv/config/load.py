@@ -43,7 +43,7 @@ from sphconv.errors import ConfigError
 from sphconv.plots.figures import MAP_KINDS, near
 from sphconv.config import scene as setting
 from sphconv.fields.registry import FieldSpec
-from sphconv.kernels.shapes import KERNELS
+from sphconv.kernels import KERNELS
 from sphconv.limits import MAX_BUDGET_S, MAX_REPEATS, MAX_ROWS, MAX_STUDY_BYTES
 from sphconv.config.particle_files import file_layout
 from sphconv.particles import LAYOUTS_ND, layout_param_defaults, layouts_in

@@ -34,10 +34,11 @@ import re
 
 from sphconv.fields.registry import FIELDS, check_field_param, check_label, make_field
 from sphconv.plots.figures import validate_figures
-from sphconv.kernels.shapes import KERNELS
+from sphconv.kernels import KERNELS
 from sphconv.errors import ConfigError
 from sphconv.limits import MAX_SEED
-from sphconv.methods import METHODS, get_method
+from sphconv.methods import METHODS
+from sphconv.plugin.run import get_method
 from sphconv.fields import user as user_fields
 from sphconv.plugin.discover import entry_point_names, is_spec
 from sphconv.plugin.run import find_method

@@ -171,7 +171,7 @@ COLUMNS: tuple[Column, ...] = (
            ("compile_s", "float", "first call minus the median: compiling or loading the "
                                   "cache"),
            ("threads", "int", "threads the evaluation used (1 below the parallel "
-                              "crossover: sphconv.api.core.threads_for)")),
+                              "crossover: sphconv.threads.threads_for)")),
     *_cols("diagnostic",
            ("n_fixed", "int", "flagged particles given a value by the singular policy"),
            ("fallback", "str", "what the policy used there")),
