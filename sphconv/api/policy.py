@@ -11,7 +11,7 @@ Contract
                 methods used are recorded;
 * ``lstsq``     reproducing kernels only: the minimum-norm least-squares solution
                 of the moment system, singular values below ``s_max / cond_limit``
-                dropped; counted.
+                dropped (jitted, no BLAS: :func:`lstsq_gradient_at`); counted.
 
 ``apply_policy(policy, method, prepared, f, cond_limit, res)`` changes
 ``res.grad`` in place at flagged particles and returns ``(n_fixed, used)``;
@@ -24,9 +24,10 @@ import numpy as np
 from sphconv.api.evaluate import evaluate_into
 from sphconv.api.prepared import Prepared
 from sphconv.methods import METHODS
+from sphconv.methods.line.lstsq import lstsq_gradient
 from sphconv.plugin.run import get_method
 
-__all__ = ["POLICIES", "FALLBACK", "apply_policy", "check_policy"]
+__all__ = ["POLICIES", "FALLBACK", "apply_policy", "check_policy", "lstsq_gradient_at"]
 
 POLICIES = ("nan", "fallback", "lstsq")
 FALLBACK = {"kgc": "sph_diff", "cgck": "rk0", "rk1": "rk0", "rk2": "rk1",
@@ -59,7 +60,7 @@ def apply_policy(policy, method, prepared: Prepared, f, cond_limit, res):
     if policy == "lstsq":
         order = METHODS[method].order
         for i in np.flatnonzero(bad):
-            res.grad[i] = _lstsq_gradient(prepared, f, order, cond_limit, int(i))
+            res.grad[i] = lstsq_gradient_at(prepared, f, order, cond_limit, int(i))
         return int(np.count_nonzero(bad & np.isfinite(res.grad))), "lstsq"
     raise ValueError(check_policy(policy, method))
 
@@ -80,8 +81,12 @@ def _fallback(method, prepared, f, cond_limit, res, bad):
     return int(np.count_nonzero(bad & ~todo)), ",".join(used)
 
 
-def _lstsq_gradient(prepared: Prepared, f, p, cond_limit, i):
-    """Minimum-norm reproducing-kernel gradient at particle i (slow, for few particles)."""
+def lstsq_gradient_at(prepared: Prepared, f, p, cond_limit, i):
+    """Minimum-norm reproducing-kernel gradient of order ``p`` at particle ``i`` of a line
+    engine ``prepared`` (slow, for the few flagged particles).  The kernel weights are
+    computed here, element by element; the moments, the pseudo-inverse and the sums are
+    jitted loops (:func:`sphconv.methods.line.lstsq.lstsq_gradient`), so no BLAS or
+    LAPACK call is on this path and the result is the same on every x86-64 CPU."""
     x, vol, h, kern = prepared.x, prepared.volume, prepared.h, prepared.kernel
     qscale, norm = prepared.qscale, prepared.norm
     j = np.arange(prepared.neighbours.lo[i], prepared.neighbours.hi[i])
@@ -91,18 +96,5 @@ def _lstsq_gradient(prepared: Prepared, f, p, cond_limit, i):
     dw = np.array([kern.dw(v) for v in q])
     a = vol[j] / h * norm * w
     b = vol[j] / h * norm * qscale * dw * np.sign(s)
-    n = p + 1
-    powers = s[None, :] ** np.arange(2 * n - 1)[:, None]
-    mom = powers @ a
-    dmom = powers @ b
-    k = np.add.outer(np.arange(n), np.arange(n))
-    mat = mom[k]
-    tmat = dmom[k] + np.where(k > 0, k * mom[np.maximum(k - 1, 0)], 0.0)
-    pinv = np.linalg.pinv(mat, rcond=1.0 / cond_limit)
-    c = pinv[:, 0]
-    dc = -pinv @ (tmat @ c)
-    fm = powers[:n] @ (f[j] * a)
-    gm = powers[:n] @ (f[j] * b)
-    ks = np.arange(n)
-    hg = c @ gm + dc @ fm + (c[1:] * ks[1:]) @ fm[:-1]
-    return hg / h
+    fj = np.ascontiguousarray(f[j], dtype=np.float64)
+    return lstsq_gradient(s, a, b, fj, int(p), 1.0 / cond_limit) / h
