@@ -8,7 +8,7 @@ DOCS_STAMP := $(VENV)/.docs-stamp
 # The core reference tests, also run as plain Python (NUMBA_DISABLE_JIT=1) so the
 # pure-Python path of every jitted routine is checked too (RuntimeWarnings of the
 # expected NaN paths are silenced: jitted code, with NumPy's error model, emits none).
-NOJIT_TESTS ?= tests/test_reference.py tests/test_kernels.py tests/test_neighbours.py \
+NOJIT_TESTS ?= tests/test_reference.py tests/test_kernels.py tests/test_neighbours.py tests/test_policy.py \
                tests/test_cells.py tests/test_kernels_nd.py \
                tests/test_linalg.py tests/test_basis.py tests/test_methods.py
 
@@ -41,7 +41,7 @@ test-fast: $(STAMP)
 	$(BIN)/python -m pytest -q -m "not slow"
 
 # The orders rk4-rk6 are left out here: without the JIT they run the very Python code
-# of rk3 (one routine for every order p: methods/line_rkp.py, methods/cells_rk.py), only
+# of rk3 (one routine for every order p: methods/line/rkp.py, methods/cells/rk.py), only
 # slower (25 of the 57 s); the JIT run above tests every order.
 test-nojit: $(STAMP)
 	NUMBA_DISABLE_JIT=1 $(BIN)/python -m pytest -q -p no:cacheprovider -W ignore::RuntimeWarning \

@@ -40,6 +40,7 @@ targets with the measured values, met or not and by how much.
 Protocol (benchmarks/core.py): the timed call is the jitted routine on a ``Prepared``
 built once (``sphconv.api.evaluate_into``); median of interleaved repeats after a
 warm-up.  The machine may be shared: compare ``cpu_median_s`` with ``time_median_s``
-and the load averages before reading much into a small difference.  ``numpy_ref.py`` is the vectorised NumPy rk2 used as the
+and the load averages before reading much into a small difference.  ``numpy_ref.py`` is the
+vectorised NumPy rk2 used as the
 speed reference; it is bit-identical to sphconv's rk2 (tests/test_bench_smoke.py).
 """

@@ -110,7 +110,7 @@ def profile(method: str, kernel: str = "cubic_spline") -> dict:
         by_pass[name] += exc
         by_fn_pass[f"{name} {qual}"] += exc
     timers = {}
-    for sig, cres in meth.routine.overloads.items():
+    for _sig, cres in meth.routine.overloads.items():
         timers = dict(cres.metadata.get("timers", {}))
     return {
         "method": method, "kernel": kernel, "first_call_s": t1 - t0, "first_call_cpu_s": c1 - c0,

@@ -283,7 +283,7 @@ def measure(fns, min_repeats=5, budget_s=1.0, quiet=None, log=None, min_sample_s
         return res
     threshold, max_wait_s, attempts = quiet
     best = None
-    for k in range(1, attempts + 1):
+    for k in range(1, attempts + 1):  # noqa: B007 (k is read after the loop)
         wait_for_quiet(threshold, max_wait_s, log)
         res = time_calls(fns, min_repeats, budget_s, min_sample_s)
         load = next(iter(res.values()))["foreign_cpu_cores"]

@@ -328,7 +328,7 @@ def _rates_case(cfg, d, eta, side, top, log, peak) -> list[dict]:
         rows.append(row)
     log(f"nd_rates {d}D eta={eta:g} N={n:<8d} pairs/particle {n_pairs / n:6.1f} "
         + " ".join(f"{m}:{v['time_median_s'] * 1e3:.3g}ms" for (m, t), v in r.items() if t == 1)
-        + ("" if len(counts) == 1 else "  x{}: ".format(counts[-1]) + " ".join(
+        + ("" if len(counts) == 1 else f"  x{counts[-1]}: " + " ".join(
             f"{r[m, 1]['time_median_s'] / r[m, counts[-1]]['time_median_s']:.2f}"
             for m in cfg["methods"])))
     return rows

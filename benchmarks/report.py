@@ -52,14 +52,16 @@ def targets_rows(df) -> list[dict]:
 
     def at_least(name, measured, target, unit="", detail=""):
         met = measured >= target
-        short = "" if met else f"missed by {100 * (1 - measured / target):.0f}% (needs {target / measured:.2f}x)"
+        short = "" if met else (f"missed by {100 * (1 - measured / target):.0f}% "
+                                f"(needs {target / measured:.2f}x)")
         rows.append({"target": name, "required": f">= {target:g}{unit}",
                      "measured": f"{measured:.3g}{unit}" + (f" ({detail})" if detail else ""),
                      "met": "yes" if met else "no", "shortfall": short})
 
     def at_most(name, measured, target, unit="", detail=""):
         met = measured <= target
-        short = "" if met else f"missed by {100 * (measured / target - 1):.0f}% (over by {measured - target:.3g}{unit})"
+        short = "" if met else (f"missed by {100 * (measured / target - 1):.0f}% "
+                                f"(over by {measured - target:.3g}{unit})")
         rows.append({"target": name, "required": f"<= {target:g}{unit}",
                      "measured": f"{measured:.3g}{unit}" + (f" ({detail})" if detail else ""),
                      "met": "yes" if met else "no", "shortfall": short})
@@ -71,7 +73,7 @@ def targets_rows(df) -> list[dict]:
         at_least(f"rk2 vs vectorised NumPy rk2, N={n}, eta=3, 1 thread (x faster)",
                  t["rk2_numpy"] / t["rk2"], T["numpy_ratio"], "x",
                  f"{t['rk2_numpy'] * 1e3:.1f} ms vs {t['rk2'] * 1e3:.2f} ms")
-        at_most(f"rk2 vs sph, same case, both jitted (x slower)", t["rk2"] / t["sph"],
+        at_most("rk2 vs sph, same case, both jitted (x slower)", t["rk2"] / t["sph"],
                 T["rk2_over_sph"], "x", f"{t['rk2'] * 1e3:.2f} ms vs {t['sph'] * 1e3:.2f} ms")
     th = df[df.suite == "threads"]
     if len(th):
@@ -100,7 +102,8 @@ def targets_rows(df) -> list[dict]:
             rows.append({"target": f"{m}: slope of log time vs log N, N >= 2^14, eta=3",
                          "required": f"{T['slope_lo']} .. {T['slope_hi']}",
                          "measured": f"{v:.3f}", "met": "yes" if ok else "no",
-                         "shortfall": "" if ok else f"outside by {min(abs(v - T['slope_lo']), abs(v - T['slope_hi'])):.3f}"})
+                         "shortfall": "" if ok else
+                         f"outside by {min(abs(v - T['slope_lo']), abs(v - T['slope_hi'])):.3f}"})
         lo_m, hi_m = min(sl, key=sl.get), max(sl, key=sl.get)
         ok = T["slope_lo"] <= sl[lo_m] and sl[hi_m] <= T["slope_hi"]
         rows.append({"target": "all methods: slope of log time vs log N, N >= 2^14, eta=3",

@@ -40,7 +40,7 @@ def target_rows(df, at_least, at_most) -> None:
     ov = df[(df.suite == "api_overhead") & (df.variant == "gradient") & (df.n >= API_MIN_N)]
     if len(ov):
         w = ov.loc[ov.ratio_to_routine.idxmax()]
-        at_most(f"sphconv.gradient against its routine, N >= 1e5, every method (x)",
+        at_most("sphconv.gradient against its routine, N >= 1e5, every method (x)",
                 float(w.ratio_to_routine), TARGETS["api_over_routine"], "x",
                 f"worst: {w.method} eta={w.eta:g} N={int(w.n)}")
     co = df[df.suite == "compile"]

@@ -12,10 +12,14 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from . import core, nd, threads_api
+
+if TYPE_CHECKING:
+    import pandas
 
 ALL_METHODS = ["sph", "sph_diff", "kgc", "cgck", "rk1", "rk2", "rk2_solve", "rk4"]
 ETA_SUBSET = ["sph", "kgc", "rk1", "rk2"]
@@ -112,7 +116,7 @@ def suite_n_sweep(cfg, log) -> list[dict]:
         for n in sizes:
             c = core.make_case("cells", eta, n)
             meth = METHODS[method]
-            r = core.measure({method: lambda: core.call(meth, c)}, cfg["min_repeats"],
+            r = core.measure({method: lambda meth=meth, c=c: core.call(meth, c)}, cfg["min_repeats"],
                              cfg["budget_s"], cfg["quiet"], log,
                          cfg["min_sample_s"])[method]
             row = {"suite": "n_sweep", **_case_cols(c, method), "threads": threads, **r}
@@ -212,7 +216,7 @@ def suite_memory(cfg, log) -> list[dict]:
 # ------------------------------------------------------------------------ run
 
 
-def run_suites(cfg, log=print, subprocesses=True, only="all") -> "pandas.DataFrame":
+def run_suites(cfg, log=print, subprocesses=True, only="all") -> pandas.DataFrame:
     """Run every suite of ``cfg`` (``only="1d"``: the 1D suites, ``"nd"``: those of
     benchmarks/nd.py, ``cfg["nd"]``); return the tidy table (one row per measurement)."""
     import pandas as pd

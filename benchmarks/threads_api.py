@@ -76,7 +76,7 @@ def suite_paper_threads(cfg, log) -> list[dict]:
 
     rows = []
     for case in _paper_cases(cfg):
-        x, vol = make_particles(case.layout, case.a, case.b, case.dx)
+        x, vol = make_particles(case.layout, *case.lo_hi, case.dx)
         prep = sphconv.prepare(x, vol, case.h, case.kernel)
         f, _ = case.field()(prep.x)
         c = core.BenchCase(prep, f, prep.new_result(), case.layout, case.eta, case.kernel)
@@ -112,9 +112,9 @@ def suite_api_overhead(cfg, log) -> list[dict]:
                 bound, res_out = sphconv.api.bind(method, p, c.f, out=c.out)
                 fns = {
                     "routine": bound,
-                    "gradient": lambda m=method: sphconv.gradient(m, x, vol, c.f, h),
-                    "run_prepared": lambda m=method: sphconv.run_prepared(m, p, c.f),
-                    "run_prepared_out": lambda m=method: sphconv.run_prepared(m, p, c.f,
+                    "gradient": lambda m=method, c=c: sphconv.gradient(m, x, vol, c.f, h),
+                    "run_prepared": lambda m=method, c=c: sphconv.run_prepared(m, p, c.f),
+                    "run_prepared_out": lambda m=method, c=c: sphconv.run_prepared(m, p, c.f,
                                                                               out=res_out),
                 }
                 res = core.measure(fns, cfg["min_repeats"], cfg["overhead_budget_s"],

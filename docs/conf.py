@@ -46,8 +46,8 @@ numpydoc_xref_param_type = False
 # -n (nitpicky): every cross-reference must resolve.  No network at build time, so no
 # intersphinx inventories: names of the standard library, NumPy, pandas and Numba that
 # docstrings and signatures mention cannot resolve here and are ignored by pattern.
-# sphconv's own internal classes (module paths are being moved, so they are not
-# documented) are ignored the same way.
+# sphconv's own internal modules and classes (everything outside the documented API of
+# api.md: sphconv, sphconv.plugin, sphconv.testing) are ignored the same way.
 nitpicky = True
 nitpick_ignore_regex = [
     (r"py:.*", r"(numpy|np|pandas|pd|numba|pathlib|collections|typing|dataclasses)(\..*)?"),
@@ -55,9 +55,8 @@ nitpick_ignore_regex = [
     (r"py:.*", r"(str|int|float|bool|dict|list|tuple|None|object|callable|type)"),
     (r"py:.*", r"sphconv\.(?!plugin\b|testing\b)[a-z_.]+\.[A-Za-z_]+"),
     # Internal names the public docstrings point to (private helpers, the 1D spacing
-    # rule, the volume rule of particle files, a property of Prepared, the 2D/3D layout
-    # module): they are not part of the documented API, and their modules are moving.
-    (r"py:(func|obj|mod|data)", r"(_[A-Za-z_]+|n_intervals|default_volumes|radius|sphconv\.particles_nd)"),
+    # rule, the volume rule of particle files): they are not part of the documented API.
+    (r"py:(func|obj|mod|data)", r"(_[A-Za-z_]+|n_intervals|default_volumes)"),
 ]
 
 # linkcheck: no network is available at build or run time, so external URLs are not

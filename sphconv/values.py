@@ -38,7 +38,8 @@ import numpy as np
 from sphconv.errors import ConfigError
 from sphconv.util import unknown_name
 
-__all__ = ["REAL_TYPES", "is_real", "is_finite_real", "is_whole", "fail", "is_number", "number", "integer", "string", "boolean", "choice", "listed",
+__all__ = ["REAL_TYPES", "is_real", "is_finite_real", "is_whole", "fail", "is_number", "number",
+           "integer", "string", "boolean", "choice", "listed",
            "pair", "check_keys"]
 
 

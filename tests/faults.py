@@ -105,7 +105,7 @@ def target_of(path: str) -> Path:
 class WriteFaults:
     """Sees, or fails, the write events under ``root`` (see the module docstring)."""
 
-    _active: "WriteFaults | None" = None
+    _active: WriteFaults | None = None
     _installed = False
 
     def __init__(self, root):

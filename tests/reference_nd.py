@@ -1,6 +1,7 @@
 """Slow, obviously-correct d-dimensional twins of sphconv's nD core, for the tests only.
 
-Written from the 2D/3D conventions (restated in docs/conventions.md, section 11), independently of sphconv: nothing here
+Written from the 2D/3D conventions (restated in docs/conventions.md, section 11), independently of
+sphconv: nothing here
 imports sphconv (not its kernels, methods or neighbours); the kernels' textbook formulas
 are written out below.  One particle at a time, brute-force neighbours, physical offsets,
 dense Gaussian elimination.  Every formula is generic over the number type, so the same
@@ -80,7 +81,8 @@ def _sqrt(z):
 
 # ----------------------------------------------------------------- kernel shapes
 #
-# Piecewise polynomials written as in the kernel table of docs/conventions.md, 11.3; each piece's derivative by hand
+# Piecewise polynomials written as in the kernel table of docs/conventions.md, 11.3; each piece's
+# derivative by hand
 # (product rule for the Wendland functions).  Rational coefficients are written as
 # integer operations on q (35 * q * q / 12), so they are exact in mpmath.
 
@@ -179,7 +181,8 @@ def _gauss_sigma(d):
 
 
 def _table_sigma(one_d, two_d, three_d):
-    """sigma_d from the kernel table of docs/conventions.md, 11.3; entries are (numerator, denominator, has_pi)."""
+    """sigma_d from the kernel table of docs/conventions.md, 11.3; entries are
+    (numerator, denominator, has_pi)."""
     def sigma_of(d):
         num, den, has_pi = (one_d, two_d, three_d)[d - 1]
         v = mpmath.mpf(num) / den
@@ -244,14 +247,15 @@ def kernel_dw(name, q, d):
 
 
 def sigma(name, d, exact=False):
-    """sigma_d (the kernel table of docs/conventions.md, 11.3; the Gaussian's worked out in ``_gauss_sigma``): an mpf at
+    """sigma_d (the kernel table of docs/conventions.md, 11.3; the Gaussian's worked out
+    in ``_gauss_sigma``): an mpf at
     the current mpmath precision if ``exact``, else the float nearest to it (computed at
     30 digits, then rounded once)."""
     _check_dim(d)
     return _sigma_cached(name, d, exact, mpmath.mp.prec if exact else 0)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _sigma_cached(name, d, exact, prec):
     if exact:
         return _entry(name)[3](d)

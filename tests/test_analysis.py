@@ -253,7 +253,7 @@ def test_pareto_front_on_a_constructed_set():
     pts = {"A": (1.0, 10.0), "B": (2.0, 5.0), "C": (3.0, 6.0), "D": (4.0, 1.0),
            "E": (2.0, 7.0), "F": (0.5, 0.1)}
     cases = []
-    for i, (name, (t, v)) in enumerate(pts.items()):
+    for _i, (name, (t, v)) in enumerate(pts.items()):
         cases += rows([v], method=name, dx=[0.1], time=[t],
                       status=["singular" if name == "F" else "ok"])
     wp = fit_points(pd.DataFrame(cases)).set_index("method")

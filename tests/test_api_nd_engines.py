@@ -28,7 +28,7 @@ from sphconv.threads import limit_threads
 BIG = {2: 40, 3: 11}  # 1681 and 1728 particles
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _big(d, eta):
     x, vol, dx = particles("jittered", d, BIG[d], seed=21)
     f, _ = smooth_field(x)
@@ -78,7 +78,7 @@ def test_kernel_sums_at_one_and_two_threads_are_bit_identical(d):
 # ------------------------------------------------------------------ input order
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _mid(d):
     x, vol, dx = particles("jittered", d, {2: 12, 3: 5}[d], seed=8)
     f, _ = smooth_field(x)

@@ -145,18 +145,20 @@ def test_a_schema_1_table_is_upgraded_by_the_reader():
                                                           equal_nan=True), c
 
 
-def test_the_committed_tables_are_schema_4_and_read_as_the_current_schema(committed_copy):
+def test_the_committed_tables_read_as_the_current_schema(committed_copy):
     """The committed tables were written at schema 4 (``a``, ``b``, a ``box`` empty in
-    1D); the reader, which every comparison above goes through, gives them in the
-    current schema: every column of COLUMNS in order, ``box`` filled on every row."""
+    1D) or, those regenerated since, at schema 5; the reader, which every comparison
+    above goes through, gives them all in the current schema: every column of COLUMNS
+    in order, ``box`` filled on every row."""
     from sphconv.results.schema import COLUMNS, READABLE_VERSIONS, SCHEMA_VERSION
     from sphconv.results.store import read_manifest
 
     assert SCHEMA_VERSION == 5 and 4 in READABLE_VERSIONS
     for name in STUDIES:
-        assert read_manifest(committed_copy / name).get("schema_version") == 4
+        version = read_manifest(committed_copy / name).get("schema_version")
+        assert version in (4, 5), name
         raw = pd.read_parquet(committed_copy / name / "cases.parquet")
-        assert {"layout_params", "a", "b"} <= set(raw.columns)
+        assert ({"layout_params", "a", "b"} <= set(raw.columns)) == (version == 4), name
         df = read_cases(committed_copy / name)
         assert list(df.columns) == [c.name for c in COLUMNS]
         assert df["box"].str.startswith("[[").all(), name

@@ -146,7 +146,7 @@ def test_a_manifest_of_another_run_beside_the_tables_is_noticed(tiny, tmp_path, 
     foreign = _other_run(tmp_path, text, "other")
     root = _copy(ref, tmp_path / "r")
     shutil.copy(foreign / "manifest.json", root / "manifest.json")
-    for command, args in READERS.items():
+    for _command, args in READERS.items():
         res = invoke(*args(root))
         _assert_refused_naming(res, root / "manifest.json")
         assert "does not describe" in res.output and "different runs" in res.output
@@ -165,7 +165,7 @@ def test_a_wrongly_shaped_table_is_refused(tiny, tmp_path, change):
     else:
         df["n_particles"] = "many"
     df.to_parquet(root / "cases.parquet", index=False)
-    for command, args in READERS.items():
+    for _command, args in READERS.items():
         res = invoke(*args(root))
         _assert_refused_naming(res, root / "cases.parquet")
         assert ("rmse" if change == "drop a column" else "n_particles") in res.output
@@ -186,7 +186,7 @@ def test_missing_tables_are_named_with_the_remedy(tiny, tmp_path):
     root = _copy(ref, tmp_path / "r")
     (root / "cases.parquet").unlink()
     (root / "cases.csv").unlink()
-    for command, args in READERS.items():
+    for _command, args in READERS.items():
         res = invoke(*args(root))
         assert_no_traceback(res)
         assert res.exit_code == 2 and "no cases.parquet or cases.csv" in res.output

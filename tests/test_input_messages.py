@@ -50,7 +50,7 @@ def _cases():
 
 
 def test_every_entry_accepts_its_valid_arguments():
-    for entry, (call, valid) in ENTRIES.items():
+    for _entry, (call, valid) in ENTRIES.items():
         call(**valid)
 
 

@@ -1,5 +1,6 @@
 """sphconv's kernels in d = 1, 2, 3 (``get_kernel(name).for_dim(d)``) against the
-d-dimensional reference (tests/reference_nd.py, written from the conventions of docs/conventions.md, section 11, without
+d-dimensional reference (tests/reference_nd.py, written from the conventions of
+docs/conventions.md, section 11, without
 sphconv) and against mathematics: each kernel integrates to one in its dimension (with
 and without a kappa override), its values equal the reference's, its gradient is the
 derivative of its values (central differences of ``value_nd``, complex steps of the

@@ -60,7 +60,7 @@ def test_racing_processes_take_a_stale_lock_exactly_once(tmp_path):
             got = [results.get(timeout=60) for _ in range(WORKERS)]
             winners = [pid for pid, won, _ in got if won]
             assert len(winners) == 1, (trial, kind, got)
-            for pid, won, message in got:
+            for _pid, won, message in got:
                 if not won:
                     assert f"pid {winners[0]} on {socket.gethostname()}" in message, message
             barrier.wait()

@@ -88,7 +88,6 @@ def _particles(coords, corner_nan=True):
 
 def _write_run(root):
     cases = _cases_2d()
-    n3 = 5 ** 3
     for method in ("kgc", "rk2"):
         for dx in (0.5, 0.25):
             cases.append(_case("cube", f"cube-{method}-{dx}", method, 1.5, dx,

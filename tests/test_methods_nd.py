@@ -39,14 +39,14 @@ def _case_id(case):
     return f"{d}d-{layout}-eta{eta}"
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _case(d, layout, eta):
     x, vol, dx = particles(layout, d, SIZES[d], seed=2)
     f, _ = smooth_field(x)
     return x, vol, f, eta * dx
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _reference(d, layout, eta, method, mp=False):
     x, vol, f, h = _case(d, layout, eta)
     return ref.gradient(method, x, vol, f, h, mp=mp)
@@ -57,7 +57,8 @@ def _reference(d, layout, eta, method, mp=False):
 
 def test_registry_nd_entries_match_the_notes():
     # The degree and the minimum neighbour count per dimension of every method the
-    # cells engine runs, against the reference's independent statement of the conventions (docs/conventions.md, 11).
+    # cells engine runs, against the reference's independent statement of the conventions
+    # (docs/conventions.md, 11).
     for name in ND_METHODS:
         meth = METHODS[name]
         assert 1 in meth.dims and 2 in meth.dims and 3 in meth.dims, name
@@ -80,7 +81,8 @@ def test_registry_nd_entries_match_the_notes():
     for c in CASES for m in CORE])
 def test_agrees_with_the_reference_at_every_particle(method, case):
     # A non-polynomial field, every particle: the engine and the float64 reference of
-    # the conventions (docs/conventions.md, 11) agree within FACTOR x the round-off budget.  Where the reference meets an
+    # the conventions (docs/conventions.md, 11) agree within FACTOR x the round-off budget.  Where
+    # the reference meets an
     # exactly zero pivot or too few neighbours (NaN), the engine must have flagged the
     # particle; the engine may flag more (an exactly singular system that float64
     # elimination does not see: tests/test_methods_nd_flags.py compares those with the
@@ -167,7 +169,7 @@ def _repro_eta(method):
     return 2.0 if METHODS[method].order >= 3 else 1.5
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _repro_set(d, layout):
     x, vol, dx = particles(layout, d, REPRO_N[d], seed=4)
     return x, vol, dx

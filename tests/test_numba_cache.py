@@ -101,7 +101,7 @@ def test_no_usable_directory_at_all_compiles_without_a_cache(tmp_path):
     site = _unwritable_copy(tmp_path)
     env = _env(tmp_path, site)
     # the temporary directory is a file too (tempfile.tempdir overrides TMPDIR)
-    code = ("import tempfile; tempfile.tempdir = %r\n" % str(tmp_path / "blocked")
+    code = ("import tempfile; tempfile.tempdir = {!r}\n".format(str(tmp_path / "blocked"))
             + "import sphconv, sphconv.methods\nprint('ok')\n")
     try:
         run = _run(env, code, tmp_path)

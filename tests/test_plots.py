@@ -284,7 +284,7 @@ def test_the_1d_paper_default_stays_one_panel(many):
 
 
 def test_one_panel_of_many_series_grows_the_figure_to_hold_its_legend(many):
-    one, six = many["many_rmse_dx_by_none"], many["many_rmse_dx"]
+    one, _six = many["many_rmse_dx_by_none"], many["many_rmse_dx"]
     assert _n_axes(one) == 1
     # 36 entries (about 0.17 in each): the legend is taller than the default 4.8 in
     # (345.6 pt); the figure grows with it (bbox tight: the file's size is what was drawn)

@@ -198,7 +198,8 @@ def test_kernel_integrates_to_one(name, d):
 
 
 def test_sigma_table_values():
-    # the kernel table of docs/conventions.md, 11.3, spelled out as decimals computed independently here, so a typo in
+    # the kernel table of docs/conventions.md, 11.3, spelled out as decimals computed independently
+    # here, so a typo in
     # either the table transcription or _table_sigma shows.
     pi = math.pi
     expect = {("cubic_spline", 2): 10 / (7 * pi), ("cubic_spline", 3): 1 / pi,

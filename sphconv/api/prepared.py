@@ -66,7 +66,7 @@ class Windows:
     n_pairs: int
 
     @classmethod
-    def build(cls, x: np.ndarray, radius: float) -> "Windows":
+    def build(cls, x: np.ndarray, radius: float) -> Windows:
         """The windows of sorted positions ``x`` (shape (n,)) for support ``radius``."""
         return cls(*windows_and_pairs(x, radius))
 
@@ -149,7 +149,7 @@ class Prepared:
         return self.neighbours.n_pairs_estimate
 
     @functools.cached_property
-    def as_cells(self) -> "Prepared":
+    def as_cells(self) -> Prepared:
         """These particles on the cells engine: itself there; for a line ``Prepared``,
         x of shape (n, 1) (built once), what a method without a line routine or a field
         of shape (n, m) runs on, results keeping the 1D shapes."""

@@ -36,7 +36,8 @@ Selections
 ``select`` is a table of series keys (function, function_name, method, kernel, kappa,
 eta, layout, the layout parameters jitter, ratio, base and gap (named so also where the
 tables hold them in one ``layout_params`` column; see :mod:`sphconv.analysis.series`), volumes,
-a, b, cond_limit, singular, seed); each value is a scalar or a list of allowed values.  Numbers match to a relative 1e-9, strings exactly.  A
+box, cond_limit, singular, seed); each value is a scalar or a list of allowed values.  Numbers
+match to a relative 1e-9, strings exactly.  A
 missing ``select`` takes every case of the scene.  ``column`` picks the error column
 (rmse, rmse_finite, rmse_interior, max_error, l1; default rmse).  ``dx`` restricts the
 resolutions: a number, ``[lo, hi]`` (inclusive), or "finest" / "coarsest" (the finest

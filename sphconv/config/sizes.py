@@ -2,7 +2,7 @@
 
 Contract
 --------
-The study reader (config.py) calls these while it reads a scene.  Each check is
+The study reader (sphconv.config.load) calls these while it reads a scene.  Each check is
 arithmetic on the values of the file (Python ints and floats, ``math.isfinite``),
 against the caps of :mod:`sphconv.limits`, and raises
 :class:`sphconv.errors.ConfigError` naming the key to change and what is allowed:

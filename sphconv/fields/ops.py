@@ -44,7 +44,8 @@ the paper's finest level, and ``np.exp`` / ``np.tanh`` from ``exp`` / ``tanh`` i
 
 So ``power`` and ``poly`` -- every 1D function of the paper study -- give the same bits on
 every IEEE-754 machine; ``sin``, ``exp`` and ``tanh`` give the same bits for a given C
-library on x86-64 CPUs with FMA and AVX2 (most made since 2015, every AVX-512 CPU).  tests/test_fields.py pins values of each.
+library on x86-64 CPUs with FMA and AVX2 (most made since 2015, every AVX-512 CPU).
+tests/test_fields.py pins values of each.
 """
 from __future__ import annotations
 

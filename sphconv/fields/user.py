@@ -41,7 +41,8 @@ passes with round-off to spare, while a wrong derivative (a missing term, a fact
 sign) is wrong by a sizeable part of the scale.  Each component has its own scale, so a
 wrong small component is not hidden by a large other one (``f = 1e5 x + y`` returning
 ``df/dy = 0`` is refused); ``COMPONENT_FLOOR = 1e-3`` of the whole gradient's scale keeps
-a component that is zero everywhere from being judged on round-off alone.  A large offset (``f = 1e8 + x``) makes
+a component that is zero everywhere from being judged on round-off alone.  A large offset (``f =
+1e8 + x``) makes
 the round-off term large and the check correspondingly weak.  A function much rougher than that, or not
 differentiable at a check point, fails the check: say so in a smoother test function.
 
@@ -179,7 +180,8 @@ def _name(spec) -> str:
 
 def check_function(spec: str | Callable, dim: int, lo: float | Sequence[float],
                    hi: float | Sequence[float], params: dict | None = None) -> None:
-    """Check the function ``spec`` (a ``"module:function"`` or the callable itself) with ``params`` in dimension ``dim`` on the box ``lo``,
+    """Check the function ``spec`` (a ``"module:function"`` or the callable itself) with
+    ``params`` in dimension ``dim`` on the box ``lo``,
     ``hi`` (numbers in 1D, sequences of ``dim`` numbers otherwise): it loads, accepts
     ``dim`` (its ``dims``), returns finite (f, grad) of the right shapes, and every
     gradient component agrees with a central difference (the module docstring gives the

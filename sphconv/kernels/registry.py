@@ -85,7 +85,7 @@ class Kernel:
     def note(self) -> str:
         return self.notes[self.dim - 1]
 
-    def for_dim(self, d: int) -> "Kernel":
+    def for_dim(self, d: int) -> Kernel:
         """This kernel viewed in ``d`` dimensions; ValueError for a dimension outside
         1..3 or one the kernel has no normalisation in."""
         if not is_whole(d) or d not in DIMS:  # the one rule of sphconv.values

@@ -29,7 +29,7 @@ Every table is computed once per argument tuple and returned read-only.
 """
 from __future__ import annotations
 
-from functools import lru_cache
+from functools import cache
 from math import comb
 
 import numpy as np
@@ -69,7 +69,7 @@ def _frozen(a: np.ndarray) -> np.ndarray:
     return a
 
 
-@lru_cache(maxsize=None)
+@cache
 def exponents(dim: int, order: int) -> np.ndarray:
     """Exponent tuples of the basis, graded then lexicographic (module docstring)."""
     _check(dim, order)
@@ -82,7 +82,7 @@ def term_index(dim: int, order: int) -> dict:
     return {tuple(int(v) for v in e): a for a, e in enumerate(exponents(dim, order))}
 
 
-@lru_cache(maxsize=None)
+@cache
 def pair_index(dim: int, order: int) -> np.ndarray:
     """Entry (a, b): index of ``e_a + e_b`` in ``exponents(dim, 2 order)``."""
     exps = exponents(dim, order)
@@ -95,7 +95,7 @@ def pair_index(dim: int, order: int) -> np.ndarray:
     return _frozen(out)
 
 
-@lru_cache(maxsize=None)
+@cache
 def derivative_index(dim: int, order: int, axis: int) -> tuple[np.ndarray, np.ndarray]:
     """``(coef, index)`` of ``d/ds_axis`` on each term of the basis (module docstring)."""
     exps = exponents(dim, order)

@@ -140,7 +140,7 @@ def _rk_solved(p: int) -> Method:
 
 def _rk_ig(p: int) -> Method:
     return Method(
-        f"rk{p}_ig", None, "NOTES-nd.md: M a = sum V W P(t) f, grad = a_(e_k) / h", p, p + 1,
+        f"rk{p}_ig", None, "conventions 11.6: M a = sum V W P(t) f, grad = a_(e_k) / h", p, p + 1,
         p, f"implicit gradient of order {p} (moving least squares, no derivative of M)",
         "solve", engine="cells", nd_routine=rk_ig_nd, need="basis")
 

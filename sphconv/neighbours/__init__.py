@@ -1,8 +1,10 @@
 """Neighbour structures: who interacts with whom within the support radius.
 
 ``windows`` (module ``sphconv.neighbours.windows``): contiguous windows ``lo <= j < hi``
-on sorted 1D positions, what the 1D line engine of ``sphconv.methods`` reads.  A
-d-dimensional structure (cell lists) is to be added beside it as its own module.
+on sorted 1D positions, what the 1D line engine of ``sphconv.methods`` reads.
+``CellList`` (module ``sphconv.neighbours.cells``): the d-dimensional cell list (d = 1,
+2, 3) the cells engine reads, with ``stencil_runs``, the runs of cells a particle's
+support can reach.
 
 ``from sphconv.neighbours import windows`` gives the function: it shadows the module
 of the same name as an attribute of this package, so reach the module itself (for

@@ -298,7 +298,7 @@ class CellList:
     radius: float        # the support radius R the grid is built for
 
     @classmethod
-    def build(cls, x, radius) -> "CellList":
+    def build(cls, x, radius) -> CellList:
         """The cell list of positions ``x`` ((N, d) with d = 1, 2, 3; copied) for the
         support radius ``radius``.  Raises ValueError, naming the argument, for x not
         2D, not real, not finite or with another d, or a radius not positive finite;

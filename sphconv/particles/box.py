@@ -54,7 +54,8 @@ Volumes: ``"uniform"`` (the default) gives the lattice volume, ``dx^d`` (``dx dy
 ``hex``; ``dx^d`` too for jittered, random, ball and pinched; the product of the
 spacings on ``stretched``: :meth:`Layout.uniform_volume`); ``"shepard"`` gives ``V_i = 1 / sum_j
 W_ij``, the inverse SPH number density with the d-dimensional kernel (self included;
-:func:`sphconv.particles.volumes.shepard_volumes`), and needs ``h``.  ``"voronoi"`` is 1D only and refused here.
+:func:`sphconv.particles.volumes.shepard_volumes`), and needs ``h``.  ``"voronoi"`` is 1D only and
+refused here.
 
 Sizes
 -----

@@ -38,9 +38,8 @@ from __future__ import annotations
 import functools
 import json
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 
@@ -389,7 +388,8 @@ def describe_layout_params(text: str) -> str:
 # ------------------------------------------------------------------ the entry point
 
 
-def make_particles(layout: str, a, b, dx: float, *, dim: int = 1, seed: int = 0,
+def make_particles(layout: str, a: float | Sequence[float], b: float | Sequence[float],
+                   dx: float, *, dim: int = 1, seed: int = 0,
                    volumes: str | None = None, h: float | None = None,
                    kernel: str = "cubic_spline", kappa: float | None = None,
                    **params) -> tuple[np.ndarray, np.ndarray]:

@@ -2,7 +2,8 @@
 ``pinched``, their builders, exact counts, limits and the ball's own error classes.
 
 The registry entries (and the contract every layout keeps: x float64 (N, d) inside the
-closed box, volumes, order) are in :mod:`sphconv.particles.box` (registered in :data:`sphconv.particles.LAYOUTS`), whose docstring
+closed box, volumes, order) are in :mod:`sphconv.particles.box` (registered in
+:data:`sphconv.particles.LAYOUTS`), whose docstring
 describes each layout; this module holds the arithmetic behind them.  ``n`` is the
 tuple of per-axis interval counts ``(b_k - a_k) / dx``, ``a`` and ``b`` the box ends.
 

@@ -175,7 +175,7 @@ def _rmse_time(fig, data, spec):
     def panel(ax, pts, style, label):
         handles, labels = [], []
         broken_seen = unstable_seen = False
-        for sid, g in data["styler"].series(pts):
+        for _sid, g in data["styler"].series(pts):
             g = g.sort_values("dx", ascending=False)
             row = g.iloc[0]
             st = style(row)
@@ -220,7 +220,7 @@ def _time_n(fig, data, spec):
     handles, labels = [], []
     broken_seen = unstable_seen = False
     ns, ts = [], []
-    for sid, g in styler.series(pts):
+    for _sid, g in styler.series(pts):
         g = g.sort_values("n_particles")
         g = g[np.isfinite(g[y]) & (g[y] > 0) & np.isfinite(g["n_particles"])]
         if g.empty:

@@ -36,7 +36,8 @@ than :data:`AUTO_PANEL_SERIES` (16) series, and then one panel per method; a sce
 one method gets one panel per value of its first other varying key (layout, kernel, ...,
 in :data:`PANEL_KEYS` order) but eta, and a single panel when only eta varies (a panel
 per eta would hold one series).  So a 1D paper figure (at most 16 series) keeps its
-single panel.  A single panel's legend stays beside it and the figure grows to hold it.  rmse_classes draws one panel per method when the scene has several methods,
+single panel.  A single panel's legend stays beside it and the figure grows to hold it.
+rmse_classes draws one panel per method when the scene has several methods,
 else one panel per class.
 
 Within a panel per method, the colour (and line style) of a series is its eta, or more

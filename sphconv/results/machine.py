@@ -204,7 +204,8 @@ def machine_info() -> dict:
     """Versions, git commit, machine, instruction sets and thread count (module docstring).
 
     Keys: sphconv_version, git_commit, git_dirty, python, numpy, numba, llvmlite, pandas,
-    pyarrow, cpu, cores (this process's affinity), machine_cores, threads, threading_layer, host, platform, cpu_flags,
+    pyarrow, cpu, cores (this process's affinity), machine_cores, threads, threading_layer, host,
+    platform, cpu_flags,
     numpy_simd_baseline, numpy_simd_dispatch, numpy_cpu_features, libc, numba_svml.
     """
     import llvmlite

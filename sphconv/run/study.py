@@ -70,6 +70,7 @@ COMPUTING_SOURCES = {
     "timing.py": "the timing loop that gives a row's time columns",
     "util.py": "the registry lookup that turns a name into a kernel, method or field",
     "limits.py": "the bounds on sizes and counts that decide whether a case runs",
+    "values.py": "the value checks (finite, real, whole) that decide whether inputs are taken",
     "errors.py": "the error types whose text a failed row records",
 }
 

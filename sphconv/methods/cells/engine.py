@@ -163,7 +163,8 @@ def sweep_cells(x, vol, f, h, sid, qscale, norm, radius, start, shape, tabs, con
     ``body(d, i, cnt, n_in, cap, J, S, A, B, f, tabs, cond_limit, h, perm, grad, cond, flag,
     work, iwork)``, where ``work`` is a chunk scratch of ``work_len`` doubles for the
     method's sums (the body zeroes what it uses), followed by ``slot_len`` doubles per
-    neighbour slot (``cap`` slots), and ``iwork`` 16 int64 (pivots).  Inlined into each method's chunk function."""
+    neighbour slot (``cap`` slots), and ``iwork`` 16 int64 (pivots).  Inlined into each method's
+    chunk function."""
     d = len(shape)
     lo = np.empty(MAX_RUNS, dtype=np.int64)
     hi = np.empty(MAX_RUNS, dtype=np.int64)

@@ -14,7 +14,7 @@ engine's order; f has m components, each with the same neighbours and correction
                 m0``, ``h M~ grad = (sum f_j b - gamma sum f_j a) / m0`` (summing f_j,
                 eq. 12 of the paper as in 1D); needs d + 1 neighbours.
 
-In d = 1 these are the line engine's formulas (``line_plain``) up to the order of the
+In d = 1 these are the line engine's formulas (``sphconv.methods.line.plain``) up to the order of the
 floating-point operations.  ``cond``: NaN for sph and sph_diff; for kgc
 ``max(cond_1(M), ||M^-1||_1)``, which in 1D is the line engine's ``1 / |A|`` (the
 amplification of the correction; a well-conditioned but small M is caught too); for
@@ -159,7 +159,7 @@ def _ksum_body(d, i, cnt, n_in, cap, J, S, A, B, f, tabs, cond_limit, h, perm, g
 
 
 # One chunk function and one routine per method: Numba caches only module-level
-# functions, so they cannot come from a factory (see line_plain).
+# functions, so they cannot come from a factory (see sphconv.methods.line.plain).
 @jit(wrappers=False)
 def _sph_chunk(x, vol, f, h, sid, qscale, norm, radius, start, shape, order, tabs, cond_limit,
                perm, grad, cond, flag, c0, c1):

@@ -14,7 +14,7 @@ and for every component c of f and every term e of the basis:
 
 ``s^al`` is built per pair as ``pw[al] = pw[par[al]] * s[ax[al]]`` (the tables).
 
-* ``rk_p`` (NOTES-nd.md): ``M_ab = Mom[e_a + e_b]``, ``c = M^-1 e_0``; differentiating
+* ``rk_p`` (docs/conventions.md, 11.6): ``M_ab = Mom[e_a + e_b]``, ``c = M^-1 e_0``; differentiating
   ``W~_j(x) = c(x)^T P(s_j) W_j`` at the field point, with ``h dM_k = T_k``,
   ``(T_k)_ab = (e_a + e_b)_k Mom[e_a + e_b - u_k] + Dm_k[e_a + e_b]`` and ``y_c =
   M^-1 F_c``:
@@ -38,7 +38,7 @@ Tables (``rk_tables(d, p)``, from ``sphconv.methods.basis``), a tuple of int64 a
 """
 from __future__ import annotations
 
-from functools import lru_cache
+from functools import cache
 
 import numpy as np
 from numba import uint64
@@ -53,7 +53,7 @@ from sphconv.methods.small import chol_solve, cholesky, inverse_norm1_chol, norm
 __all__ = ["rk_nd", "rk_ig_nd", "rk_tables"]
 
 
-@lru_cache(maxsize=None)
+@cache
 def rk_tables(d: int, p: int) -> tuple:
     """The int64 tables of the module docstring for dimension d and order p."""
     exps = exponents(d, 2 * p)

@@ -16,5 +16,7 @@ Modules
               flags (``first_flag``);
 * ``plain``   sph, sph_diff, kgc, cgck;
 * ``closed``  rk1, rk2: the paper's closed forms (errata applied, docs/conventions.md);
-* ``rkp``     rk0 ... rk6 (and rk1_solve, rk2_solve): the moment system of order p.
+* ``rkp``     rk0 ... rk6 (and rk1_solve, rk2_solve): the moment system of order p;
+* ``lstsq``   the minimum-norm rk_p gradient of one flagged particle, for the ``lstsq``
+              singular policy (``sphconv.api.policy``), in plain loops: no BLAS.
 """

@@ -8,8 +8,8 @@ import socket
 import threading
 
 from sphconv.errors import UserError
-from sphconv.run.executors.base import (DASK_HINT, WorkerLost, _failed_rows, _note, _set_threads, _sigint_ignored,
-                   available_cores, split_groups)
+from sphconv.run.executors.base import (DASK_HINT, WorkerLost, _failed_rows, _note, _set_threads,
+                                        _sigint_ignored, available_cores, split_groups)
 
 __all__ = ["DaskExecutor"]
 
