@@ -16,7 +16,8 @@ sorted windows) and x of shape (N, 1) (the cells engine, a cell list,
 of f into cell order, which every cells call does).  Both calls of a case are timed
 interleaved by ``benchmarks.core.measure`` (first call excluded, loop counts calibrated
 to at least 10 ms, median of the repeats), and the row reports
-``ratio = cells time / line time`` (above 1: the line engine is faster) and the largest
+``ratio = cells time / line time`` (above 1: the line engine is faster), the spread of
+each (fastest and slowest sample: ``*_min_s``, ``*_max_s``) and the largest
 difference of the two gradients relative to the largest |grad| (the engines agree to
 round-off, not bit for bit: their sums are ordered differently).
 
@@ -26,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 import numpy as np
 
@@ -65,6 +67,9 @@ def measure_case(method: str, n: int, eta: float, cfg: dict) -> dict:
     return {"suite": "cells_vs_line", "method": method, "layout": "nodes", "eta": eta,
             "n": line.n, "threads": 1, "n_pairs_line": int(line.neighbours.n_pairs),
             "line_s": lt, "cells_s": ct, "ratio": ct / lt,
+            "line_min_s": times["line"]["time_min_s"], "line_max_s": times["line"]["time_max_s"],
+            "cells_min_s": times["cells"]["time_min_s"],
+            "cells_max_s": times["cells"]["time_max_s"],
             "line_repeats": times["line"]["repeats"], "cells_repeats": times["cells"]["repeats"],
             "line_warmup_s": times["line"]["warmup_s"],
             "cells_warmup_s": times["cells"]["warmup_s"],
@@ -82,9 +87,35 @@ def run(cfg: dict, log=print) -> list[dict]:
                 rows.append(row)
                 log(f"{method:5s} N={row['n']:8d} eta={eta:3.1f}"
                     f"  line {row['line_s'] * 1e3:9.3f} ms"
-                    f"  cells {row['cells_s'] * 1e3:9.3f} ms  ratio {row['ratio']:6.2f}"
-                    f"  max rel diff {row['max_rel_diff']:.1e}")
+                    f" [{row['line_min_s'] * 1e3:.3f}, {row['line_max_s'] * 1e3:.3f}]"
+                    f"  cells {row['cells_s'] * 1e3:9.3f} ms"
+                    f" [{row['cells_min_s'] * 1e3:.3f}, {row['cells_max_s'] * 1e3:.3f}]"
+                    f"  ratio {row['ratio']:6.2f}  max rel diff {row['max_rel_diff']:.1e}")
     return rows
+
+
+def markdown(rows: list[dict], machine: dict) -> str:
+    """The rows as a Markdown table: median time of each engine with its spread (fastest,
+    slowest sample), the ratio and the gradients' largest relative difference."""
+    out = [f"Measured on {machine.get('cpu_model', '?')} ({machine.get('n_cpus', '?')} cores), "
+           f"commit {machine.get('git_commit', '?')}, one thread; median [fastest, slowest] "
+           "of the calibrated samples.", "",
+           "| method | N | eta | line engine, ms | cells engine at d = 1, ms | cells / line "
+           "| max rel. diff |", "| --- | --- | --- | --- | --- | --- | --- |"]
+    for r in rows:
+        out.append(f"| {r['method']} | {r['n']} | {r['eta']:g} "
+                   f"| {r['line_s'] * 1e3:.3f} [{r['line_min_s'] * 1e3:.3f}, "
+                   f"{r['line_max_s'] * 1e3:.3f}] "
+                   f"| {r['cells_s'] * 1e3:.2f} [{r['cells_min_s'] * 1e3:.2f}, "
+                   f"{r['cells_max_s'] * 1e3:.2f}] "
+                   f"| {r['ratio']:.1f} | {r['max_rel_diff']:.1e} |")
+    ratios = [r["ratio"] for r in rows]
+    faster = "line" if min(ratios) > 1 else "cells" if max(ratios) < 1 else None
+    out += ["", (f"The {faster} engine is the faster in every row: cells / line from "
+                 f"{min(ratios):.1f} to {max(ratios):.1f}." if faster else
+                 f"Neither engine is the faster in every row: cells / line from "
+                 f"{min(ratios):.1f} to {max(ratios):.1f}.")]
+    return "\n".join(out) + "\n"
 
 
 def main(argv=None) -> None:
@@ -93,7 +124,8 @@ def main(argv=None) -> None:
     ap.add_argument("--n", type=int, nargs="+", help="particle counts (default 2^16 2^20)")
     ap.add_argument("--eta", type=float, nargs="+", help="h / dx values (default 1.3 2)")
     ap.add_argument("--methods", nargs="+", default=METHODS, choices=METHODS)
-    ap.add_argument("--out", help="also write the rows to this CSV file")
+    ap.add_argument("--out", help="also write the rows to this CSV file, and beside it the "
+                    "Markdown table (same name, .md) that docs/performance.md shows")
     args = ap.parse_args(argv)
     cfg = dict(QUICK if args.quick else FULL, methods=args.methods)
     if args.n:
@@ -108,7 +140,9 @@ def main(argv=None) -> None:
         for key, value in core.machine_info().items():
             frame[key] = [value] * len(frame)
         frame.to_csv(args.out, index=False)
-        print(f"wrote {args.out}")
+        md = str(Path(args.out).with_suffix(".md"))
+        Path(md).write_text(markdown(rows, core.machine_info()))
+        print(f"wrote {args.out} and {md}")
 
 
 if __name__ == "__main__":

@@ -43,6 +43,7 @@ BLOCKS = {
     ("docs/stability.md", "offset-digits"): "results/stress/offset_digits.md",
     ("docs/stability.md", "stability-nd"): "results/stress_nd/stability.md",
     ("docs/performance.md", "bench-targets"): "results/bench/targets.md",
+    ("docs/performance.md", "cells-vs-line"): "results/bench/cells_vs_line.md",
     ("docs/user-guide.md", "cspm-methods"): "results/cspm/methods.md",
     ("docs/user-guide.md", "cspm-report"): "results/cspm/report.md",
 }
