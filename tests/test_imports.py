@@ -4,6 +4,8 @@
   (module level, inside a function, at the bottom of a file): a lazy import that keeps a
   cycle from failing at import time is still a cycle in the design.  Only imports under
   ``if TYPE_CHECKING:`` are left out, since they never run.
+* No cycle among the packages either (api, kernels, ...; a ground-floor module is a
+  package of its own): the packages form layers, each importing only those below it.
 * No ``_private`` name is imported from another package: a name used across packages is
   part of its package's face and is named as such.  The packages are the folders of
   sphconv/ (api, kernels, methods, ...); each ground-floor module (util, statuses, ...)
@@ -127,6 +129,18 @@ def package_of(module: str) -> str:
     return parts[1] if len(parts) > 1 else ""
 
 
+def package_graph(graph: dict[str, dict]) -> dict[str, dict[str, list[str]]]:
+    """``{package: {imported package: ["importer -> imported", ...]}}``: the module graph
+    seen one package at a time (the package face ``sphconv`` itself left out)."""
+    out: dict[str, dict[str, list[str]]] = {}
+    for a, edges in graph.items():
+        for b in edges:
+            pa, pb = package_of(a), package_of(b)
+            if pa and pb and pa != pb:
+                out.setdefault(pa, {}).setdefault(pb, []).append(f"{a} -> {b}")
+    return out
+
+
 def private_imports(graph: dict[str, dict[str, list[str]]]) -> list[str]:
     """``importer -> module: name`` for every private name taken across packages."""
     out = []
@@ -143,6 +157,14 @@ def private_imports(graph: dict[str, dict[str, list[str]]]) -> list[str]:
 def test_the_package_has_no_import_cycle():
     found = cycles(import_graph(read_package(PACKAGE)))
     assert found == [], "import cycles: " + "; ".join(" <-> ".join(c) for c in found)
+
+
+def test_the_packages_form_layers():
+    graph = package_graph(import_graph(read_package(PACKAGE)))
+    found = cycles(graph)
+    why = {c: [e for a in c for b in c if b in graph.get(a, {}) for e in graph[a][b]]
+           for c in map(tuple, found)}
+    assert found == [], f"package cycles: {why}"
 
 
 def test_no_private_name_is_imported_across_packages():
@@ -167,3 +189,9 @@ def test_the_checks_can_fail():
     assert private_imports(graph) == ["pkg.b -> pkg.a.y: _helper"]
     sources["pkg.a.x"] = ("def f():\n    return 1\n", False)
     assert cycles(import_graph(sources)) == []
+    # two packages importing each other through different modules: no module cycle,
+    # but a package cycle
+    layered = {"r": ("", True), "r.p": ("", True), "r.p.low": ("import r.q.top\n", False),
+               "r.q": ("", True), "r.q.top": ("", False), "r.q.mid": ("import r.p\n", False)}
+    assert cycles(import_graph(layered)) == []
+    assert cycles(package_graph(import_graph(layered))) == [["p", "q"]]

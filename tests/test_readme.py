@@ -98,11 +98,55 @@ def test_every_old_readme_section_lives_on_in_docs():
     assert not missing, f"sections of the old README missing from docs/: {missing}"
 
 
-def test_docs_cite_nothing_outside_the_repository():
-    for path in [ROOT / README, *sorted(DOCS.glob("*.md"))]:
-        text = path.read_text()
-        for bad in ("../shared", "NOTES-nd", "NOTES-operators", "NOTES.md", "/work/", "/home/"):
-            assert bad not in text, f"{path.name} cites {bad!r}, outside the repository"
+#: What a citation of a path outside the repository looks like: the paper notes the
+#: conventions were restated from, a sibling folder, a machine's absolute paths.
+OUTSIDE = ("../shared", "NOTES-nd", "NOTES-operators", "NOTES.md", "/work/", "/home/")
+#: Text files of the repository (the rest is data: Parquet tables, PNG and PDF figures).
+TEXT_SUFFIXES = {".py", ".md", ".toml", ".txt", ".json", ".csv", ".cfg", ".ini", ".yml",
+                 ".yaml", ".sh", ""}
+SKIP_DIRS = {".git", ".venv", "_build", "__pycache__", ".pytest_cache", ".hypothesis",
+             "cache", ".lock"}
+
+
+def _files(root: Path):
+    """The files git tracks below ``root`` (what a clone holds), or every file when
+    ``root`` is not a git checkout (the negative control's folder)."""
+    import subprocess
+
+    if (root / ".git").exists():
+        out = subprocess.run(["git", "ls-files", "-z"], cwd=root, capture_output=True,
+                             check=True).stdout.decode()
+        return [root / p for p in out.split("\0") if p]
+    return list(root.rglob("*"))
+
+
+def outside_citations(root: Path) -> list[str]:
+    """``path: citation`` for every text file below ``root`` (this test file, which
+    names the patterns, left out) that cites a path outside the repository."""
+    found = []
+    for path in sorted(_files(root)):
+        rel = path.relative_to(root)
+        if (not path.is_file() or SKIP_DIRS & set(rel.parts) or path.suffix not in TEXT_SUFFIXES
+                or path.resolve() == Path(__file__).resolve()):
+            continue
+        text = path.read_text(errors="replace")
+        found += [f"{rel}: {bad}" for bad in OUTSIDE if bad in text]
+    return found
+
+
+def test_no_file_cites_a_path_outside_the_repository():
+    """README, docs, code, tests, configs, results (their manifests hold the study text)
+    and the Makefile: none cites the notes outside the repository or a machine path."""
+    found = outside_citations(ROOT)
+    assert not found, "citations of paths outside the repository:\n" + "\n".join(found)
+
+
+def test_the_citation_check_can_fail(tmp_path):
+    (tmp_path / "docs").mkdir()
+    (tmp_path / "docs" / "page.md").write_text("as ../shared/paper/NOTES-nd.md says")
+    (tmp_path / "ok.py").write_text("# docs/conventions.md, 11.3\n")
+    (tmp_path / "table.parquet").write_bytes(b"../shared")  # data, not read
+    assert outside_citations(tmp_path) == ["docs/page.md: ../shared", "docs/page.md: NOTES-nd"]
 
 
 def _slug(heading):

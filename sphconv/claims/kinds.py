@@ -21,7 +21,8 @@ from sphconv.analysis.series import expand_layout_params
 from sphconv.statuses import BROKEN_STATUSES
 from sphconv.util import fmt_value as fmt
 from sphconv.claims.cheapest import _k_cheapest
-from sphconv.claims.schema import KINDS, SLOPE_QUANTITIES, validate_expectation
+from sphconv.claims.schema import (KINDS, SLOPE_QUANTITIES, check_scene_expectations,
+                                   validate_expectation)
 from sphconv.claims.select import (case_rows, describe, dx_text, dxkey, fit, groups, join, match,
                      points_of, qvalue, slope_text, slopes_of, statuses, varying)
 
@@ -465,5 +466,5 @@ def check(results_dir) -> pd.DataFrame:
         When the manifest or the cases table is missing or unreadable.
     """
     root = Path(results_dir)
-    manifest = read_manifest(root)
+    manifest = read_manifest(root, check_scene_expectations)
     return evaluate(read_cases(root, manifest), list(manifest.get("scenes") or []))

@@ -13,7 +13,8 @@ from sphconv.statuses import CLAIM_STATUSES
 from sphconv.values import (boolean, check_keys, choice, fail, is_finite_real, is_number, number, pair,
                             string)
 
-__all__ = ["KINDS", "STATUSES", "SELECT_KEYS", "GROUP_KEYS", "QUANTITIES", "SLOPE_QUANTITIES",
+__all__ = ["check_scene_expectations", "KINDS", "STATUSES", "SELECT_KEYS", "GROUP_KEYS",
+           "QUANTITIES", "SLOPE_QUANTITIES",
            "validate_expectation"]
 
 STATUSES = CLAIM_STATUSES
@@ -229,3 +230,11 @@ def _check_combination(out, key, entry):
             out.setdefault("margin", 0.0 if slope_q else 1.0)
             if not slope_q and out["margin"] <= 0:
                 fail(f"{key}.margin", "margin is a factor for column quantities; give > 0")
+
+
+def check_scene_expectations(i: int, scene: dict) -> None:
+    """The ``check_scene`` of :func:`sphconv.results.store.read_manifest` for a reader
+    that checks claims: every expectation of scene ``i`` validated
+    (:func:`validate_expectation`); a ConfigError naming the entry otherwise."""
+    for j, e in enumerate(scene.get("expect") or []):
+        validate_expectation(e, f"scenes[{i}].expect[{j}]")

@@ -8,8 +8,9 @@ scene asks for in its TOML ``figures`` list (default ``["rmse_dx"]``) into
 and its validation, live in :mod:`sphconv.plots.figures` (which does not import
 matplotlib); this module registers the drawing of each kind in :data:`FIGURES`.
 The entries are validated once where they are read: a study's at its load
-(:func:`sphconv.config.load.load_study`), a finished run's by
-:func:`sphconv.results.store.read_manifest`; the drawing trusts them.
+(:func:`sphconv.config.load.load_study`), a finished run's when this module reads its manifest
+(:func:`sphconv.results.store.read_manifest` with
+:func:`sphconv.plots.figures.normalise_scene_figures`); the drawing trusts them.
 
 Every figure is a :class:`matplotlib.figure.Figure` object, never a pyplot figure, and
 is saved through ``Figure.savefig``, which renders PNG with the Agg canvas whatever the
@@ -61,7 +62,7 @@ from matplotlib.lines import Line2D
 from sphconv.analysis.slopes import write_slopes
 from sphconv.errors import UserError
 from sphconv.plots.figures import (FAIL_COLOUR, FIGURE_KINDS, FORMATS, MAP_KINDS, figure_path,
-                                   validate_figure)
+                                   normalise_scene_figures, validate_figure)
 from sphconv.plots.maps import draw_cond_map, draw_error_map
 from sphconv.plots.classes import draw_rmse_classes
 from sphconv.plots.parts import (_Styler, _broken_entry, _error_series, _finish,
@@ -281,7 +282,7 @@ def _tables_stale(root: Path) -> bool:
     """Whether points/slopes must be rewritten: missing, older than the cases table, or
     written for an older schema (their columns would be the old ones)."""
     if (root / "manifest.json").exists() and \
-            manifest_version(read_manifest(root)) != SCHEMA_VERSION:
+            manifest_version(read_manifest(root, normalise_scene_figures)) != SCHEMA_VERSION:
         return True
     cases = root / "cases.parquet" if (root / "cases.parquet").exists() else root / "cases.csv"
     for stem in ("points", "slopes"):
@@ -303,7 +304,8 @@ def _unique(specs: list[dict]) -> list[dict]:
 def _scenes(root: Path, points: pd.DataFrame, wanted) -> list[dict]:
     """The manifest's scenes, plus any scene of the tables it lacks, restricted to
     ``wanted`` (names; an unknown one is a UserError)."""
-    manifest = read_manifest(root) if (root / "manifest.json").exists() else {}
+    manifest = (read_manifest(root, normalise_scene_figures)
+                if (root / "manifest.json").exists() else {})
     scenes = list(manifest.get("scenes") or [])
     known = {s.get("name") for s in scenes}
     if "scene" in points.columns:

@@ -86,7 +86,8 @@ from sphconv.analysis.series import reader_keys
 from sphconv.util import did_you_mean, fmt_value
 from sphconv.values import check_keys, choice, fail, number
 
-__all__ = ["FIGURE_KINDS", "FIGURE_KEYS", "MAP_KINDS", "MAP_KEYS", "MAP_MAX_PARTICLES",
+__all__ = ["normalise_scene_figures", "FIGURE_KINDS", "FIGURE_KEYS", "MAP_KINDS", "MAP_KEYS",
+           "MAP_MAX_PARTICLES",
            "MAP_ETA", "FORMATS", "TIME_COLUMNS", "METHOD_STYLES", "FAIL_COLOUR",
            "method_style", "validate_figure", "validate_figures", "figure_path",
            "map_rows", "map_cases", "near", "PANEL_KINDS", "PANEL_KEYS", "AUTO_PANEL_SERIES",
@@ -470,3 +471,13 @@ def map_cases(figures, table):
             rows = map_rows(spec, table, f"figure {spec['name']!r}")
             mask[rows.index] = True
     return mask
+
+
+def normalise_scene_figures(i: int, scene: dict) -> None:
+    """The ``check_scene`` of :func:`sphconv.results.store.read_manifest` for a reader
+    that draws: scene ``i``'s figure entries validated and replaced, in place, by their
+    normalised form (:func:`validate_figure`, idempotent on what a run wrote), so the
+    drawing trusts them; a ConfigError naming the entry otherwise."""
+    if scene.get("figures"):
+        scene["figures"] = [validate_figure(f, f"scenes[{i}].figures[{j}]")
+                            for j, f in enumerate(scene["figures"])]

@@ -45,7 +45,6 @@ import json
 import os
 from pathlib import Path
 
-import numpy as np
 
 from sphconv.errors import UserError
 from sphconv.results.fileio import (WriteError, append_line, atomic_write, atomic_write_text, make_dirs,
@@ -221,32 +220,29 @@ class Store:
     def particles_path(self, key: str) -> Path:
         return self.root / "particles" / f"{key}.parquet"
 
-    def write_particles(self, key, x, vol, f, exact, res, classes=None):
-        """particles/<key>.parquet: one row per particle (columns: the README's
+    def write_particles(self, key, x, vol, f, exact, res, error, class_names=None):
+        """particles/<key>.parquet: one row per particle (columns: the user guide's
         "Per-particle files").  1D: x, volume, f, exact, gradient, error (signed), cond,
         flag, n_neighbours, class; 2D and 3D: x, y, (z), volume, f, gradient_<axis>,
         exact_<axis>, error (the norm of the vector error), cond, flag, n_neighbours,
-        class."""
+        class.  ``error`` and ``class_names`` are computed by the caller (the norms of
+        :mod:`sphconv.run.norms`): this module stores, it does not compute."""
         import pandas as pd
-
-        from sphconv.run.norms import CLASSES, particle_errors
 
         make_dirs(self.root / "particles", _RESUME)
         cols: dict = {}
         if x.ndim == 1:
-            cols.update(x=x, volume=vol, f=f, exact=exact, gradient=res.grad,
-                        error=res.grad - exact)
+            cols.update(x=x, volume=vol, f=f, exact=exact, gradient=res.grad, error=error)
         else:
             axes = "xyz"[:x.shape[1]]
             cols.update({a: x[:, k] for k, a in enumerate(axes)})
             cols.update(volume=vol, f=f)
             cols.update({f"gradient_{a}": res.grad[:, k] for k, a in enumerate(axes)})
             cols.update({f"exact_{a}": exact[:, k] for k, a in enumerate(axes)})
-            with np.errstate(invalid="ignore", over="ignore"):
-                cols["error"] = particle_errors(res.grad - exact)
+            cols["error"] = error
         cols.update(cond=res.cond, flag=res.flag, n_neighbours=res.n_neighbours)
-        if classes is not None:
-            cols["class"] = np.asarray(CLASSES)[np.minimum(np.asarray(classes), 2)]
+        if class_names is not None:
+            cols["class"] = class_names
         atomic_write(self.particles_path(key), _parquet_writer(pd.DataFrame(cols)), _RESUME)
 
     def write_tables(self, rows: list[dict], study, extra: dict | None = None):
@@ -347,17 +343,16 @@ def _wrong_type(value, types) -> bool:
                                   (types is int and isinstance(value, bool)))
 
 
-def _manifest_problem(m) -> str | None:
+def _manifest_problem(m, check_scene=None) -> str | None:
     """What is wrong with the shape of a parsed manifest, or None: the keys the readers
-    use, each scene, and each of its figures and expectations (by their validators).
+    use and each scene; then ``check_scene(i, scene)`` on each scene, when given.
 
-    This is the one validation of a folder's figure entries on the reading side: each
-    scene's ``figures`` is replaced, in ``m``, by the normalised entries
-    (:func:`sphconv.plots.figures.validate_figure`, idempotent on what a run wrote), so
-    the drawing trusts them."""
-    from sphconv.claims.schema import validate_expectation
-    from sphconv.plots.figures import validate_figure
-
+    ``check_scene`` is how a reader that uses the entries of a scene written in a
+    vocabulary of a higher package validates them once, on reading: the figures
+    (:func:`sphconv.plots.figures.normalise_scene_figures`, which puts the normalised
+    entries in ``m``, so the drawing trusts them) or the claims
+    (:func:`sphconv.claims.schema.check_scene_expectations`).  It raises a UserError
+    naming the entry; this module does not import those vocabularies."""
     if not isinstance(m, dict):
         return f"holds a JSON {type(m).__name__}, not an object"
     for key, types in _MANIFEST_TYPES.items():
@@ -369,19 +364,18 @@ def _manifest_problem(m) -> str | None:
         for key, types in _SCENE_TYPES.items():
             if _wrong_type(scene.get(key), types):
                 return f"has scenes[{i}].{key} = {scene[key]!r:.60}, not a {types.__name__}"
+        if check_scene is None:
+            continue
         try:
-            if scene.get("figures"):
-                scene["figures"] = [validate_figure(f, f"scenes[{i}].figures[{j}]")
-                                    for j, f in enumerate(scene["figures"])]
-            for j, e in enumerate(scene.get("expect") or []):
-                validate_expectation(e, f"scenes[{i}].expect[{j}]")
+            check_scene(i, scene)
         except UserError as e:  # ConfigError, naming the entry
             return f"has an invalid entry {e}"
     return None
 
 
-def read_manifest(results_dir) -> dict:
-    """The manifest of a results folder, checked for the shape the readers rely on.
+def read_manifest(results_dir, check_scene=None) -> dict:
+    """The manifest of a results folder, checked for the shape the readers rely on, and
+    each scene by ``check_scene(i, scene)`` when given (:func:`_manifest_problem`).
 
     Raises
     ------
@@ -403,7 +397,7 @@ def read_manifest(results_dir) -> dict:
         raise read_error(path, e, _rerun(root)) from None
     except ValueError as e:  # not UTF-8, or not JSON: a torn or damaged file
         raise DamagedResults(path, f"is not valid JSON ({e})", _rerun(root)) from None
-    problem = _manifest_problem(m)
+    problem = _manifest_problem(m, check_scene)
     if problem:
         raise DamagedResults(path, problem, _rerun(root, m if isinstance(m, dict) else None))
     return m

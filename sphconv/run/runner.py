@@ -22,14 +22,26 @@ import signal
 import socket
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from sphconv.errors import UserError
 from sphconv.results.machine import available_memory
 from sphconv.config.sizes import bytes_per_particle
+from sphconv.run.norms import CLASSES, particle_errors
 from sphconv.run.study import Case, code_version, compute_group, expand, group_cases
 from sphconv.run.options import select_particles
 
 __all__ = ["run_study", "RunSummary", "check_memory", "map_particles"]
 
+
+def particle_columns(x, vol, f, exact, res, classes=None):
+    """The arguments of ``Store.write_particles`` for one case's payload: the per-particle
+    error (signed in 1D, the norm of the vector error in 2D and 3D:
+    :func:`sphconv.run.norms.particle_errors`) and the class name of each particle."""
+    with np.errstate(invalid="ignore", over="ignore"):
+        error = particle_errors(res.grad - exact)
+    names = None if classes is None else np.asarray(CLASSES)[np.minimum(np.asarray(classes), 2)]
+    return x, vol, f, exact, res, error, names
 
 @dataclass
 class RunSummary:
@@ -203,7 +215,7 @@ def _execute(run: _Run, todo, want, executor, progress) -> None:
             for case, row, payload in results:
                 key = case.key(run.version)
                 if payload is not None:
-                    run.store.write_particles(key, *payload)
+                    run.store.write_particles(key, *particle_columns(*payload))
                 row = dict(row, code_version=run.version, host=row.pop("host", host))
                 run.store.append_cache(key, row)  # first: a case counts once it is cached
                 run.results[key] = row
