@@ -116,7 +116,7 @@ def tiny_config() -> dict:
 # ------------------------------------------------------------------ flop counts
 
 #: Floating-point operations of each method's inner loops, counted from the code of
-#: sphconv/methods/cells/engine.py, cells_plain.py, cells_rk.py and small.py (their state of
+#: sphconv/methods/cells/engine.py, cells/plain.py, cells/rk.py and methods/small.py (their state of
 #: 2026-12-15 10:34 UTC: recount if those loops change), m = 1 field component, cubic
 #: spline; ``(method, d) -> (per candidate, per pair, per particle)``.  One flop = one
 #: +, -, *, / or sqrt on a double (a division or a square root counts 1 like an

@@ -100,7 +100,7 @@ def _finish(acc, lo, hi, h, cond_limit):
     """
     m0, m1, m2, m3, m4, d0, d1, d2, d3, d4, f0, f1, f2, g0, g1, g2 = acc
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        # 1-norm condition number of the 3x3 Hankel moment matrix (methods.line_closed._cond1_sym3)
+        # 1-norm condition number of the 3x3 Hankel moment matrix (methods.line.closed._cond1_sym3)
         c00 = m2 * m4 - m3 * m3
         c01 = -(m1 * m4 - m3 * m2)
         c02 = m1 * m3 - m2 * m2

@@ -204,7 +204,7 @@ def notes(df) -> list[str]:
             "and `GradientResult.n_neighbours = hi - lo`, plus 1 for flag: 65 bytes.  The "
             "jitted evaluation itself adds nothing measurable (per-chunk scratch of a few "
             "hundred kB per thread), and there is no pair list.  The 8 bytes of "
-            "n_neighbours come from sphconv/api/core.py, outside this work: computing it on "
+            "n_neighbours come from sphconv/api/prepared.py, outside this work: computing it on "
             "demand from lo and hi would give 57 bytes per particle, int32 windows 49."]
     return out
 

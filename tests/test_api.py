@@ -96,7 +96,7 @@ def test_bad_cond_limit(case, cond_limit):  # inf: one rule for every validator 
 def test_non_1d_arrays(case, name):
     x, vol, f, h = case
     arr = {"x": x, "volume": vol, "f": f}[name]
-    if name == "x":  # a 2D x is a d-dimensional particle set (api_nd): (1, n) has d = n
+    if name == "x":  # a 2D x is a d-dimensional particle set (the cells engine): (1, n) has d = n
         _bad(case, rf"x must have shape \(N,\) or \(N, d\) with d = 1, 2 or 3; got shape "
              rf"\(1, {x.size}\)", x=arr[None, :])
         return

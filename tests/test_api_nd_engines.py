@@ -45,7 +45,7 @@ def _run_with_threads(method, prep, f, threads):
 
 # rk5 and rk6 need 21 and 28 neighbours in 2D: eta = 2.2 gives them ~60.  In 3D (56 and
 # 84 neighbours, 10^2 x 10^2 systems) they would cost seconds and run the same routine
-# as rk3 and rk4 (cells_rk.rk_nd), which are covered.
+# as rk3 and rk4 (methods.cells.rk.rk_nd), which are covered.
 THREAD_CASES = [(m, 2) for m in ND_METHODS] + [(m, 3) for m in ND_METHODS
                                                 if sphconv.METHODS[m].order <= 4]
 

@@ -62,7 +62,7 @@ def test_every_block_of_every_page_is_what_would_be_generated(page):
     found = block_names(text)
     assert sorted(found) == sorted(set(found)), f"{page}: a block appears twice"
     assert set(found) == declared, (
-        f"{page}: blocks {sorted(set(found) ^ declared)} are declared in sphconv/readme.py "
+        f"{page}: blocks {sorted(set(found) ^ declared)} are declared in tools/readme.py "
         "but not in the page, or the other way round")
     for name in found:
         want = generated(page, name, ROOT)

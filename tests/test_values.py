@@ -133,3 +133,29 @@ def test_the_primitives():
     assert values.number(math.inf, "k", allow_inf=True) == math.inf  # a range's open end
     with pytest.raises(UserError, match="expected a finite number"):
         values.number(math.nan, "k", allow_inf=True)
+
+
+def test_plugin_declarations_and_user_dims_follow_the_one_rule():
+    """A plugin's degree, order and dims, and a user function's dims, are whole numbers
+    by sphconv.values: a NumPy int is taken (stored as an int), a bool or 1.5 is refused
+    (a float is not truncated to a dimension)."""
+    from sphconv.fields.user import declared_dims
+    from sphconv.plugin.contract import method
+
+    def fn(ctx):
+        return None
+
+    um = method(degree=np.int64(1), order=np.int64(0), dims=(np.int64(1), 2))(fn)
+    assert um.degree == 1 and type(um.degree) is int and um.dims == (1, 2)
+    for bad in ({"degree": True}, {"degree": 1.0}, {"dims": (True,)}, {"dims": (1.5,)},
+                {"order": False}):
+        with pytest.raises(ValueError):
+            method(**{"degree": 1, **bad})(fn)
+    for dims, ok in (((1, 2), True), ((np.int64(3),), True), ((1.5, 2.9), False),
+                     ((True,), False), ((), False)):
+        fn.dims = dims
+        if ok:
+            assert declared_dims(fn) == tuple(int(d) for d in dims)
+        else:
+            with pytest.raises(ValueError, match="declares dims"):
+                declared_dims(fn)

@@ -10,8 +10,8 @@ Contract
                 cgck -> rk0), repeated until it is finite; counted, and the
                 methods used are recorded;
 * ``lstsq``     reproducing kernels only: the minimum-norm least-squares solution
-                of the moment system, singular values below ``s_max / cond_limit``
-                dropped (jitted, no BLAS: :func:`lstsq_gradient_at`); counted.
+                of the moment system, singular values at or below
+                ``s_max / cond_limit`` dropped (jitted, no BLAS: :func:`lstsq_gradient_at`); counted.
 
 ``apply_policy(policy, method, prepared, f, cond_limit, res)`` changes
 ``res.grad`` in place at flagged particles and returns ``(n_fixed, used)``;

@@ -28,8 +28,10 @@ Modules
 
 The generic checks that every reader of user values shares (numbers, names, lists,
 key tables) are :mod:`sphconv.values`, on the ground floor.  This package imports
-nothing from :mod:`sphconv.run`, :mod:`sphconv.cli` or the plotting code; the run
-package imports it.
+nothing from :mod:`sphconv.run` or :mod:`sphconv.cli` (the run package imports it);
+of the figures and the claims it imports only their vocabularies, to check a study's
+entries at load (:mod:`sphconv.plots.figures`, which imports no matplotlib, and
+:mod:`sphconv.claims`, which loads pandas only when a claim is evaluated).
 
 Exports
 -------

@@ -15,7 +15,7 @@ of sphconv.limits); so any file gives a ``Study`` that expands within
 Each setting is checked by sphconv.config.scene; a setting of ``[defaults]`` is
 checked even where every scene overrides it.
 
-File layout (the README's configuration reference explains every key)::
+File layout (docs/configuration.md explains every key)::
 
     [study]            name, description, out
     [defaults]         any scene setting below, applied to every scene

@@ -60,6 +60,7 @@ import json
 import numpy as np
 
 from sphconv.plugin.discover import load_object
+from sphconv.values import is_whole
 
 __all__ = ["N_CHECK", "STEP", "RTOL", "check_function", "check_params", "declared_dims",
            "evaluate", "label_of", "load"]
@@ -116,11 +117,12 @@ def declared_dims(spec: str) -> tuple:
     if dims is None:
         return _DIMS
     try:
-        out = tuple(int(d) for d in dims)
-    except (TypeError, ValueError):
-        out = ()
-    if not out or any(d not in _DIMS for d in out) or any(
-            isinstance(d, bool) for d in dims):
+        given = tuple(dims)
+    except TypeError:
+        given = ()
+    # whole numbers only (sphconv.values): 1.5 is not truncated to 1, True is not 1
+    out = tuple(int(d) for d in given if is_whole(d))
+    if not out or len(out) != len(given) or any(d not in _DIMS for d in out):
         raise ValueError(f"test function {spec!r} declares dims = {dims!r:.80}; give a tuple "
                          "of dimensions from 1, 2, 3")
     return out

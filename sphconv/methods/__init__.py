@@ -39,7 +39,8 @@ Modules
 * ``line``      the line engine (``line.engine``) and its methods: ``line.plain`` (sph,
                 sph_diff, kgc, cgck), ``line.closed`` (rk1, rk2, the paper's closed
                 forms), ``line.rkp`` (rk0 ... rk6, rk1_solve, rk2_solve: the moment
-                system of order p);
+                system of order p), ``line.lstsq`` (the minimum-norm rk_p gradient of
+                one flagged particle, for the ``lstsq`` singular policy);
 * ``cells``     the cells engine (``cells.engine``) and its methods: ``cells.plain``
                 (sph, sph_diff, kgc, cgck and the kernel sums), ``cells.rk`` (the rk_p
                 family and the implicit gradients);

@@ -9,7 +9,7 @@ Fixed order of the terms (what every table here and every engine uses)
 Graded, then lexicographic: by total degree ``|e|`` ascending, and within one degree
 by the exponent tuple in descending lexicographic order, so the first coordinate's
 power falls first.  For d = 2, p = 2: ``1, s1, s2, s1^2, s1 s2, s2^2``; for d = 1
-term k is simply ``s^k``, the trivial table the line engine (``line_rkp``) uses
+term k is simply ``s^k``, the trivial table the line engine (``methods.line.rkp``) uses
 implicitly: its moment matrix ``M_ab = M_{a+b}`` is the Hankel matrix that
 ``pair_index(1, p)`` describes.
 

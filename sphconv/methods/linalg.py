@@ -31,7 +31,7 @@ overwrite.
 Calling from jitted code: pass integer arguments as variables or ``int64(...)``, not as
 bare constants.  Numba compiles one specialisation of a callee per distinct integer
 literal, so ``forward(..., 0, ...)`` and ``forward(..., -1, ...)`` would compile it
-twice; ``line_rkp._rkp_finish`` shows the pattern.  ``solve`` and ``inverse`` are
+twice; ``methods.line.rkp._rkp_finish`` shows the pattern.  ``solve`` and ``inverse`` are
 inlined into their callers (``jit(inline=True)``: they only call ``forward`` and
 ``backward``), which spares their callers two more compiled copies of those two
 (about 0.5 s of a cold compile of rk_p).

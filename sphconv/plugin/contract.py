@@ -80,6 +80,7 @@ from sphconv.methods.small import (chol_solve, cholesky, inverse_norm1_chol, inv
                             lu_solve, norm1)
 from sphconv.plugin.pairs import Pairs, build_pairs
 from sphconv.statuses import FLAG_FEW, FLAG_ILLCOND, FLAG_OK, FLAG_SINGULAR
+from sphconv.values import is_whole
 
 __all__ = ["method", "UserMethod", "Context", "Pairs", "jit", "lu", "lu_solve", "cholesky",
            "chol_solve", "norm1", "inverse_norm1_lu", "inverse_norm1_chol", "FLAG_OK",
@@ -118,15 +119,19 @@ def method(*, degree: int, needs: str = "one", order: int = 0, dims: tuple = (1,
     degree of the basis, for ``needs="basis"``), ``dims`` (a subset of (1, 2, 3)),
     ``description`` (one line for ``sphconv list``), ``reference`` (where its formula
     comes from).  TypeError/ValueError name a wrong declaration."""
-    if isinstance(degree, bool) or not isinstance(degree, int) or degree < -1:
+    if not is_whole(degree) or degree < -1:  # the one rule of sphconv.values
         raise ValueError(f"degree must be a whole number >= -1; got {degree!r}")
+    degree = int(degree)  # a NumPy int is taken, and stored as an int (it goes to JSON)
     if needs not in NEEDS:
         raise ValueError(f"needs must be one of {', '.join(NEEDS)}; got {needs!r}")
-    if isinstance(order, bool) or not isinstance(order, int) or not 0 <= order <= 6:
+    if not is_whole(order) or not 0 <= order <= 6:
         raise ValueError(f"order must be a whole number in [0, 6]; got {order!r}")
+    order = int(order)
     dims = tuple(dims)
-    if not dims or any(d not in (1, 2, 3) for d in dims) or len(set(dims)) != len(dims):
+    if (not dims or any(not is_whole(d) or d not in (1, 2, 3) for d in dims)
+            or len(set(dims)) != len(dims)):
         raise ValueError(f"dims must list distinct dimensions of 1, 2, 3; got {dims!r}")
+    dims = tuple(int(d) for d in dims)
 
     def wrap(fn):
         if not callable(fn):

@@ -4,7 +4,7 @@
 a :class:`Column` in :data:`COLUMNS`, in table order, with its dtype, its group and a
 one-line meaning; everything else derives from that list: the fields of
 ``sphconv.run.study.Case`` (group "case"), the row of a computed case and of a failed one
-(:func:`result_row`, :func:`failed_row`), the column reference of the README.
+(:func:`result_row`, :func:`failed_row`), the column reference of docs/configuration.md.
 
 Groups
 ------
@@ -116,7 +116,8 @@ COLUMNS: tuple[Column, ...] = (
                           "([[a, b]] in 1D)"),
            ("dx", "float", "particle spacing: (b - a) / N on a lattice (docs/"
                            "conventions.md says it for every layout)"),
-           ("volumes", "str", "volume rule: uniform (dx) or voronoi (half-gaps)"),
+           ("volumes", "str", "volume rule: uniform (dx^d), voronoi (half-gaps, 1D) or shepard "
+                               "(1 / sum_j W_ij, 2D and 3D)"),
            ("cond_limit", "float", "bound on the scaled condition number"),
            ("singular", "str", "singular policy of the scene")),
     *_cols("derived",
@@ -381,7 +382,8 @@ def upgrade(df, version: int):
 
 
 def column_reference() -> str:
-    """Markdown table of every column: name, dtype, group, meaning (for the README)."""
+    """Markdown table of every column: name, dtype, group, meaning (the generated block of
+    docs/configuration.md)."""
     lines = ["| column | type | group | meaning |", "| --- | --- | --- | --- |"]
     lines += [f"| `{c.name}` | {c.dtype} | {c.group} | {c.doc} |" for c in COLUMNS]
     return "\n".join(lines) + "\n"

@@ -71,6 +71,7 @@ COMPUTING_SOURCES = {
     "util.py": "the registry lookup that turns a name into a kernel, method or field",
     "limits.py": "the bounds on sizes and counts that decide whether a case runs",
     "values.py": "the value checks (finite, real, whole) that decide whether inputs are taken",
+    "config/sizes.py": "the memory model behind a row's mem_bytes (memory_estimate)",
     "errors.py": "the error types whose text a failed row records",
 }
 
@@ -82,8 +83,13 @@ NOT_COMPUTING = {
     "run/__init__.py": "a package docstring",
     "results/__init__.py": "a package docstring",
     "compilenote.py": "prints a note while Numba compiles; no value passes through it",
-    "config": "reads a study into frozen Scenes: every setting that reaches a case is a "
-              "field of the Case, so it is in the case's key already",
+    "config/__init__.py": "a package docstring and re-exports",
+    "config/load.py": "reads a study into frozen Scenes: every setting that reaches a case "
+                      "is a field of the Case, so it is in the case's key already",
+    "config/scene.py": "the checks of a scene's settings (what reaches a case is in its key)",
+    "config/run_table.py": "the [run] table: where cases run, never what they compute",
+    "config/particle_files.py": "a scene on particle files: the files' content hashes are "
+                                "in the case's key",
     "claims/__init__.py": "validates a study's expectations at load; checked after the run",
     "claims/schema.py": "the vocabulary of those expectations",
     "plots/__init__.py": "a package docstring",

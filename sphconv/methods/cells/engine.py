@@ -168,7 +168,7 @@ def sweep_cells(x, vol, f, h, sid, qscale, norm, radius, start, shape, tabs, con
     d = len(shape)
     lo = np.empty(MAX_RUNS, dtype=np.int64)
     hi = np.empty(MAX_RUNS, dtype=np.int64)
-    # a multiple of 4, with room to pad a particle's slots to one (cells_rk._dot4)
+    # a multiple of 4, with room to pad a particle's slots to one (methods.cells.rk._dot4)
     cap = (chunk_scratch(start, shape, c0, c1, lo, hi) + 3) // 4 * 4
     J = np.empty(cap, dtype=np.int64)
     S = np.empty(d * cap)

@@ -21,7 +21,7 @@ and for every component c of f and every term e of the basis:
 
       h grad_k f_c = c . (Fk_c + G_ck) - c^T T_k y_c,   (Fk_c)_e = e_k F_c[e - u_k]
 
-  the d-dimensional form of ``line_rkp``'s formula (T symmetric); degree p, nb
+  the d-dimensional form of ``methods.line.rkp``'s formula (T symmetric); degree p, nb
   neighbours.
 * ``rk_p_ig``: the weighted least-squares fit ``f_j ~ alpha^T P(t_j)``, ``t = -s``:
   ``M alpha = sum a P(t) f_j``; since ``P(-s) = D P(s)`` with ``D = diag((-1)^|e|)``,

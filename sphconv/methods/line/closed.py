@@ -17,11 +17,11 @@ depending on x, the full chain rule (docs/conventions.md).
            neighbours; cond is that of the 3x3 Hankel matrix of M0..M4 (adjugate).
 
 A matrix whose determinant is not positive is flagged singular (cond = inf).  The
-general moment-system solver (``line_rkp``, rk1_solve and rk2_solve) computes the same
+general moment-system solver (``methods.line.rkp``, rk1_solve and rk2_solve) computes the same
 gradients along another round-off path; tests/test_methods.py holds the two together.
 
 Why the accumulators are unrolled, one line per sum: the products are formed as
-written (``a s`` then ``(a s) s``), which a generic loop over powers (``line_rkp``
+written (``a s`` then ``(a s) s``), which a generic loop over powers (``methods.line.rkp``
 forms ``a (s s)``) would round differently; the committed results depend on these
 exact operations, so the two closed forms keep their own, alike-looking code.
 """

@@ -1,7 +1,7 @@
 """The reproducing kernels of any order p on the line engine (rk0, rk1_solve, ... rk6).
 
 The routine has the shared signature of ``sphconv.methods.registry``; ``order`` is p.
-Notation of ``sphconv.methods.line.engine`` and ``line_closed``: ``s = (x_i - x_j) / h``,
+Notation of ``sphconv.methods.line.engine`` and ``sphconv.methods.line.closed``: ``s = (x_i - x_j) / h``,
 ``a = V_j W_j``, ``b = h V_j dW_j/dx_i`` and the one-pass sums ``M_k = sum a s^k``,
 ``D_k = sum b s^k`` (k <= 2p), ``F_k = sum f_j a s^k``, ``G_k = sum f_j b s^k``
 (k <= p).
