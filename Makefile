@@ -5,6 +5,10 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-stamp
 DOCS_STAMP := $(VENV)/.docs-stamp
+# pytest-xdist workers of `make test`: the suite is bound by Numba's first compiles, one
+# core each, so two workers halve it on the 2-core CI machine (measured: 6.4 min against
+# 11.6 min serial, same machine, empty Numba cache).
+TEST_WORKERS ?= 2
 # The core reference tests, also run as plain Python (NUMBA_DISABLE_JIT=1) so the
 # pure-Python path of every jitted routine is checked too (RuntimeWarnings of the
 # expected NaN paths are silenced: jitted code, with NumPy's error model, emits none).
@@ -26,7 +30,7 @@ install: $(STAMP)
 # The full suite (what CI runs), then the core tests without the JIT.
 test: $(STAMP)
 	$(MAKE) --no-print-directory lint
-	$(BIN)/python -m pytest -q --durations=25
+	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --durations=25
 	$(MAKE) --no-print-directory wheel-check
 	$(MAKE) --no-print-directory test-nojit
 	$(MAKE) --no-print-directory docs
