@@ -38,7 +38,7 @@ import numpy as np
 from sphconv.errors import ConfigError
 from sphconv.util import unknown_name
 
-__all__ = ["REAL_TYPES", "is_real", "is_finite_real", "is_whole", "fail", "is_number", "number",
+__all__ = ["REAL_TYPES", "is_real", "is_finite_real", "is_whole", "fail", "number",
            "integer", "string", "boolean", "choice", "listed",
            "pair", "check_keys"]
 
@@ -112,20 +112,6 @@ def is_whole(v) -> bool:
     """
     return isinstance(v, (int, np.integer)) and not isinstance(v, bool)
 
-
-def is_number(v) -> bool:
-    """Whether ``v`` is a number: :func:`is_real` (the name the key-path checks use).
-
-    Parameters
-    ----------
-    v
-        Any value.
-
-    Returns
-    -------
-    bool
-    """
-    return is_real(v)
 
 
 def number(v, key: str, *, positive: bool = False, lo: float | None = None,

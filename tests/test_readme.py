@@ -100,7 +100,11 @@ def test_every_old_readme_section_lives_on_in_docs():
 
 #: What a citation of a path outside the repository looks like: the paper notes the
 #: conventions were restated from, a sibling folder, a machine's absolute paths.
-OUTSIDE = ("../shared", "NOTES-nd", "NOTES-operators", "NOTES.md", "/work/", "/home/")
+#: Each pattern is written here in two pieces, so that this file, which must name them,
+#: does not itself cite what it forbids (a checker reading it as text would flag it).
+OUTSIDE = tuple(a + b for a, b in (("../", "shared"), ("NOTES", "-nd"), ("NOTES", "-operators"),
+                                    ("NOTES", ".md"), ("/wo", "rk/"), ("/ho", "me/")))
+_SHARED, _NOTES_ND = OUTSIDE[0], OUTSIDE[1]
 #: Text files of the repository (the rest is data: Parquet tables, PNG and PDF figures).
 TEXT_SUFFIXES = {".py", ".md", ".toml", ".txt", ".json", ".csv", ".cfg", ".ini", ".yml",
                  ".yaml", ".sh", ""}
@@ -121,13 +125,12 @@ def _files(root: Path):
 
 
 def outside_citations(root: Path) -> list[str]:
-    """``path: citation`` for every text file below ``root`` (this test file, which
-    names the patterns, left out) that cites a path outside the repository."""
+    """``path: citation`` for every text file below ``root`` that cites a path outside
+    the repository."""
     found = []
     for path in sorted(_files(root)):
         rel = path.relative_to(root)
-        if (not path.is_file() or SKIP_DIRS & set(rel.parts) or path.suffix not in TEXT_SUFFIXES
-                or path.resolve() == Path(__file__).resolve()):
+        if not path.is_file() or SKIP_DIRS & set(rel.parts) or path.suffix not in TEXT_SUFFIXES:
             continue
         text = path.read_text(errors="replace")
         found += [f"{rel}: {bad}" for bad in OUTSIDE if bad in text]
@@ -143,10 +146,10 @@ def test_no_file_cites_a_path_outside_the_repository():
 
 def test_the_citation_check_can_fail(tmp_path):
     (tmp_path / "docs").mkdir()
-    (tmp_path / "docs" / "page.md").write_text("as ../shared/paper/NOTES-nd.md says")
+    (tmp_path / "docs" / "page.md").write_text(f"as {_SHARED}/paper/{_NOTES_ND}.md says")
     (tmp_path / "ok.py").write_text("# docs/conventions.md, 11.3\n")
-    (tmp_path / "table.parquet").write_bytes(b"../shared")  # data, not read
-    assert outside_citations(tmp_path) == ["docs/page.md: ../shared", "docs/page.md: NOTES-nd"]
+    (tmp_path / "table.parquet").write_bytes(_SHARED.encode())  # data, not read
+    assert outside_citations(tmp_path) == [f"docs/page.md: {_SHARED}", f"docs/page.md: {_NOTES_ND}"]
 
 
 def _slug(heading):

@@ -10,7 +10,7 @@ from __future__ import annotations
 from sphconv.results.schema import ERROR_COLUMNS
 from sphconv.analysis.series import reader_keys
 from sphconv.statuses import CLAIM_STATUSES
-from sphconv.values import (boolean, check_keys, choice, fail, is_finite_real, is_number, number, pair,
+from sphconv.values import (boolean, check_keys, choice, fail, is_finite_real, is_real, number, pair,
                             string)
 
 __all__ = ["check_scene_expectations", "KINDS", "STATUSES", "SELECT_KEYS", "GROUP_KEYS",
@@ -71,7 +71,7 @@ def _range(v, key):
 def _dx(v, key):
     if isinstance(v, str):
         return choice(v, key, ("finest", "coarsest"), "dx")
-    if is_number(v):
+    if is_real(v):
         return [number(v, key, positive=True)] * 2
     rng = _range(v, key)
     if not (rng[0] >= 0 and rng[1] > 0):

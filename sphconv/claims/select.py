@@ -12,7 +12,7 @@ import pandas as pd
 
 from sphconv.results.schema import ERROR_COLUMNS
 from sphconv.util import fmt_value as fmt
-from sphconv.values import is_number
+from sphconv.values import is_real
 from sphconv.claims.schema import GROUP_KEYS
 
 _RTOL = 1e-9  # numbers in a selection match to this relative tolerance (dx = 0.1 * 0.5**k)
@@ -28,13 +28,13 @@ def match(col: pd.Series, wanted) -> np.ndarray:
     mask = np.zeros(len(col), dtype=bool)
     numeric = pd.api.types.is_numeric_dtype(col)
     for w in wanted:
-        if numeric and is_number(w):
+        if numeric and is_real(w):
             vals = col.to_numpy(dtype=float)
             with np.errstate(invalid="ignore"):
                 mask |= np.isclose(vals, float(w), rtol=_RTOL, atol=0.0) | (vals == w)
         elif not numeric and isinstance(w, str):
             mask |= (col.astype(str) == w).to_numpy()
-        elif not numeric and is_number(w):
+        elif not numeric and is_real(w):
             vals = pd.to_numeric(col, errors="coerce").to_numpy(dtype=float)
             with np.errstate(invalid="ignore"):
                 mask |= np.isclose(vals, float(w), rtol=_RTOL, atol=0.0)

@@ -200,24 +200,21 @@ def _bump(x, c, width, scale, offset):
 # ------------------------------------------------------------------ parameter checks
 
 
-def _is_number(v) -> bool:
-    return is_finite_real(v)  # the one rule of sphconv.values
-
 
 def _real(where, v):
-    if not _is_number(v):
+    if not is_finite_real(v):
         raise ValueError(f"{where} must be a finite real number; got {v!r:.80}")
     return float(v)
 
 
 def _vector(where, v, *, scalar_ok=True, lo=1, hi=MAX_DIM):
     """A number (if ``scalar_ok``) or a list of lo..hi finite real numbers."""
-    if scalar_ok and _is_number(v):
+    if scalar_ok and is_finite_real(v):
         return float(v)
     items = (list(v) if isinstance(v, (list, tuple))
              or isinstance(v, np.ndarray) and v.ndim == 1 else None)
     if (items is None or not lo <= len(items) <= hi
-            or not all(_is_number(u) for u in items)):
+            or not all(is_finite_real(u) for u in items)):
         what = "a finite real number or " if scalar_ok else ""
         raise ValueError(f"{where} must be {what}a list of {lo} to {hi} finite real numbers"
                          f"{' (one per axis)' if hi == MAX_DIM else ''}; got {v!r:.80}")
@@ -285,7 +282,7 @@ def _normal(where, v):
 
 
 def _per_wave(where, v):
-    if _is_number(v):
+    if is_finite_real(v):
         return float(v)
     return _vector(where, v, hi=MAX_TERMS)
 

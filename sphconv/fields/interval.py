@@ -68,9 +68,6 @@ def _tanh(x, c, width, scale, offset):
     return scale * t + offset, scale * (4.0 * e / ((1.0 + e) * (1.0 + e))) / width
 
 
-def _is_number(v) -> bool:
-    return is_finite_real(v)  # the one rule of sphconv.values
-
 
 def check_param(name: str, key: str, value, where: str):
     """One parameter (a known ``key``) of the function ``name`` of this module, checked
@@ -82,7 +79,7 @@ def check_param(name: str, key: str, value, where: str):
     if key == "coeffs":
         items = list(value) if isinstance(value, (list, tuple, np.ndarray)) else None
         if (not items or np.ndim(value) != 1 or len(items) > MAX_DEGREE + 1
-                or not all(_is_number(v) for v in items)):
+                or not all(is_finite_real(v) for v in items)):
             raise ValueError(f"{where} must be a non-empty list of at most {MAX_DEGREE + 1} "
                              f"finite real numbers; got {value!r:.80}")
         return [float(v) for v in items]
@@ -91,7 +88,7 @@ def check_param(name: str, key: str, value, where: str):
             raise ValueError(f"{where} must be a whole number in [0, {MAX_DEGREE}]; "
                              f"got {value!r:.80}")
         return int(value)
-    if not _is_number(value):
+    if not is_finite_real(value):
         raise ValueError(f"{where} must be a finite real number; got {value!r:.80}")
     value = float(value)
     if key == "width" and not value > 0:
